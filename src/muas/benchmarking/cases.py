@@ -1,0 +1,94 @@
+"""The benchmark cases of every stage. Each stage adds its own here."""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from muas.benchmarking.harness import BenchCase, Operation
+from muas.data import TrajectoryTable, import_state_vectors, read_table, resample_table, write_table
+
+
+def synthetic_state_vectors(n_rows: int, seed: int = 0) -> pd.DataFrame:
+    """One aircraft flying a slow turn at 1 Hz with ADS-B-like noise, as state vectors."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_rows, dtype=float)
+    heading = np.radians(90.0 + 0.5 * t)
+    speed_kt = 150.0
+    metres = np.cumsum(
+        speed_kt * 0.514444 * np.column_stack([np.sin(heading), np.cos(heading)]), axis=0
+    )
+    lat = 47.0 + metres[:, 1] / 111_320.0 + rng.normal(0, 2e-5, n_rows)
+    lon = 8.0 + metres[:, 0] / (111_320.0 * np.cos(np.radians(47.0)))
+    return pd.DataFrame(
+        {
+            "timestamp": 1.7e9 + t,
+            "icao24": "abc123",
+            "callsign": "TEST1",
+            "latitude": lat,
+            "longitude": lon,
+            "altitude": 3000.0 + 0.1 * t,
+            "groundspeed": speed_kt,
+            "track": np.degrees(heading) % 360.0,
+            "vertical_rate": 6.0,
+        }
+    )
+
+
+def synthetic_table(
+    n_trajectories: int, n_points: int, dt: float = 0.1, seed: int = 0
+) -> TrajectoryTable:
+    """Straight trajectories with random headings, for I/O timings."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_points) * dt
+    frames = []
+    for k in range(n_trajectories):
+        velocity = rng.normal(0, 40, 3) * [1, 1, 0.1]
+        positions = rng.normal(0, 1000, 3) + t[:, None] * velocity
+        frames.append(
+            pd.DataFrame(
+                {
+                    "traj_id": f"T{k:04d}",
+                    "t": t,
+                    "x": positions[:, 0],
+                    "y": positions[:, 1],
+                    "z": positions[:, 2],
+                    "maneuver": "level",
+                }
+            )
+        )
+    return TrajectoryTable.from_frame(pd.concat(frames, ignore_index=True))
+
+
+def _table_read(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+    n_traj, n_points = (20, 600) if quick else (250, 600)
+    folder = Path(tempfile.mkdtemp(prefix="muas-bench-"))
+    path = folder / "table.parquet"
+    write_table(synthetic_table(n_traj, n_points), path)
+    return (lambda: read_table(path)), {"rows": n_traj * n_points, "format": "parquet"}
+
+
+def _adsb_import(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+    n_rows = 2_000 if quick else 20_000
+    frame = synthetic_state_vectors(n_rows)
+    return (lambda: import_state_vectors([frame])), {"rows": n_rows}
+
+
+def _resample(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+    n_traj = 20 if quick else 250
+    table = synthetic_table(n_traj, 600, dt=0.1)
+    return (lambda: resample_table(table, 1.0)), {"rows": n_traj * 600, "dt_s": 1.0}
+
+
+def all_cases() -> list[BenchCase]:
+    """Every benchmark case muas has, in pipeline order."""
+    return [
+        BenchCase("data.table.read", _table_read, repeats=10),
+        BenchCase("data.adsb.import", _adsb_import, repeats=10),
+        BenchCase("data.resample", _resample, repeats=10),
+    ]

@@ -1,0 +1,1 @@
+"""The ``muas`` command line: a thin layer over the Python API."""

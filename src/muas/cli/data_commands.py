@@ -1,0 +1,153 @@
+"""Data commands: ``info`` and ``import-adsb``."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import click
+
+from muas.data import (
+    AdsbImportSettings,
+    GeodeticOrigin,
+    import_state_vectors,
+    read_table,
+    summarize,
+    write_table,
+)
+from muas.data.adsb import iter_inputs
+from muas.data.summary import TableSummary
+from muas.data.table import table_format
+
+log = logging.getLogger("muas")
+
+
+def _summary_lines(path: str, summary: TableSummary) -> list[str]:
+    low, high = summary.extent_min_m, summary.extent_max_m
+    lines = [
+        f"{path}",
+        f"  trajectories  {summary.trajectories}",
+        f"  rows          {summary.rows}",
+        f"  step          {summary.step_s:g} s (median)",
+        f"  duration      {summary.duration_min_s:g} / {summary.duration_median_s:g} / "
+        f"{summary.duration_max_s:g} s (min / median / max)",
+        "  extent        "
+        + ", ".join(
+            f"{a} {lo:.0f}..{hi:.0f} m" for a, lo, hi in zip("xyz", low, high, strict=True)
+        ),
+        f"  velocities    {'yes' if summary.has_velocities else 'no (derived on use)'}",
+    ]
+    if summary.maneuvers:
+        lines.append(
+            "  maneuvers     " + ", ".join(f"{k} {v}" for k, v in summary.maneuvers.items())
+        )
+    if summary.roles:
+        lines.append("  roles         " + ", ".join(f"{k} {v}" for k, v in summary.roles.items()))
+    if summary.origin:
+        o = summary.origin
+        lines.append(f"  origin        {o['lat_deg']:.6f}°, {o['lon_deg']:.6f}°, {o['alt_m']:g} m")
+    return lines
+
+
+@click.command("info")
+@click.argument("data", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the summaries as JSON.")
+def info(data: tuple[Path, ...], as_json: bool) -> None:
+    """Validate trajectory tables and summarise them.
+
+    Prints, per file: trajectories, rows, median step, durations, maneuver
+    classes and spatial extent. Exits 2 naming the file, trajectory and row of
+    the first problem found.
+
+    \b
+    Example:
+      muas info flights.parquet more.csv
+    """
+    summaries = {str(path): summarize(read_table(path)) for path in data}
+    if as_json:
+        click.echo(json.dumps({k: v.to_dict() for k, v in summaries.items()}, indent=2))
+        return
+    for path, summary in summaries.items():
+        click.echo("\n".join(_summary_lines(path, summary)))
+
+
+@click.command("import-adsb")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "--out", required=True, type=click.Path(path_type=Path), help="Output table (.parquet or .csv)."
+)
+@click.option("--dt", "dt_s", default=1.0, show_default=True, type=float, help="Output step, s.")
+@click.option(
+    "--max-gap-steps",
+    default=3,
+    show_default=True,
+    type=int,
+    help="Split a track where more than this many steps are missing.",
+)
+@click.option(
+    "--min-duration",
+    "min_duration_s",
+    default=30.0,
+    show_default=True,
+    type=float,
+    help="Drop pieces shorter than this, s.",
+)
+@click.option(
+    "--max-speed",
+    "max_speed_mps",
+    default=400.0,
+    show_default=True,
+    type=float,
+    help="Reject jumps implying a faster horizontal speed, m/s.",
+)
+@click.option(
+    "--altitude",
+    type=click.Choice(["barometric", "geometric"]),
+    default="barometric",
+    show_default=True,
+    help="Altitude column for z: 'altitude' or 'geoaltitude'.",
+)
+@click.option("--origin", default=None, help="ENU origin LAT,LON[,ALT] (default: median position).")
+@click.option("--keep-ground", is_flag=True, help="Keep rows flagged on ground.")
+def import_adsb(
+    inputs: tuple[Path, ...],
+    out: Path,
+    dt_s: float,
+    max_gap_steps: int,
+    min_duration_s: float,
+    max_speed_mps: float,
+    altitude: str,
+    origin: str | None,
+    keep_ground: bool,
+) -> None:
+    """Import ADS-B state vectors (OpenSky / traffic) into a trajectory table.
+
+    INPUTS are JSON, JSON lines, CSV or Parquet files (optionally .gz), or
+    folders of them, with the columns timestamp, icao24, latitude, longitude,
+    altitude [ft] and optionally callsign, groundspeed [kt], track [deg],
+    vertical_rate [ft/min], geoaltitude [ft], onground. Bad rows are dropped
+    and counted; impossible jumps are rejected; tracks are split at gaps and
+    resampled to --dt. A summary goes to stdout.
+
+    \b
+    Example:
+      muas import-adsb day1.json.gz day2.csv --out traffic.parquet --dt 1
+    """
+    table_format(out)  # fail on a bad suffix before any work
+    settings = AdsbImportSettings(
+        dt_s=dt_s,
+        max_gap_steps=max_gap_steps,
+        min_duration_s=min_duration_s,
+        max_speed_mps=max_speed_mps,
+        altitude=altitude,  # type: ignore[arg-type]
+        drop_on_ground=not keep_ground,
+        origin=GeodeticOrigin.parse(origin) if origin else None,
+    )
+    table, summary = import_state_vectors(iter_inputs(inputs), settings)
+    write_table(table, out)
+    click.echo("\n".join(summary.lines()))
+    click.echo(f"wrote {out}")
+
+
+COMMANDS = [info, import_adsb]

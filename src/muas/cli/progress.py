@@ -1,0 +1,46 @@
+"""Progress bars for long work: rich on a terminal, silent otherwise."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+Advance = Callable[[int], None]
+"""Called with the number of items just finished."""
+
+
+@contextmanager
+def progress_bar(description: str, total: int | None) -> Iterator[Advance]:
+    """A bar on stderr while the block runs; yields an ``advance(n)`` callback.
+
+    The bar is drawn only when stderr is a terminal, so logs and CI output stay clean.
+    """
+    console = Console(stderr=True)
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        TextColumn("{task.fields[status]}"),
+        console=console,
+        disable=not sys.stderr.isatty(),
+        transient=False,
+    ) as progress:
+        task = progress.add_task(description, total=total, status="")
+
+        def advance(n: int = 1) -> None:
+            progress.advance(task, n)
+
+        yield advance

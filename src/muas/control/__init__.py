@@ -1,0 +1,1 @@
+"""Avoidance controllers (paper §2.3)."""

@@ -1,0 +1,1 @@
+"""Collision risk from forecasts and their uncertainty (paper §2.2)."""

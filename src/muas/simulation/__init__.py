@@ -1,0 +1,1 @@
+"""Closed-loop encounters and campaigns (paper §2.4, §3.2)."""

@@ -1,0 +1,132 @@
+"""The command line as a user runs it: exit codes, messages, files written."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from muas.data import TrajectoryTable, read_table, write_table
+from tests.conftest import straight_frame
+
+
+def muas(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "muas.cli.main", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+        check=False,
+    )
+
+
+@pytest.mark.parametrize("command", ["info", "import-adsb", "bench", "demo"])
+def test_every_command_has_help_with_an_example(command: str) -> None:
+    result = muas(command, "--help")
+    assert result.returncode == 0
+    assert "Example:" in result.stdout
+    assert f"muas {command}" in result.stdout
+
+
+def test_info_summarises(tmp_path: Path) -> None:
+    path = write_table(
+        TrajectoryTable.from_frame(straight_frame(3, 21, dt=0.5)), tmp_path / "a.csv"
+    )
+    result = muas("info", str(path))
+    assert result.returncode == 0, result.stderr
+    assert "trajectories  3" in result.stdout
+    assert "rows          63" in result.stdout
+    assert "step          0.5 s" in result.stdout
+    assert "maneuvers     level 3" in result.stdout
+    as_json = json.loads(muas("info", "--json", str(path)).stdout)
+    assert as_json[str(path)]["duration_max_s"] == 10.0
+
+
+def test_bad_table_exits_2_with_one_message(tmp_path: Path) -> None:
+    path = tmp_path / "bad.csv"
+    frame = straight_frame()
+    frame.loc[5, "t"] = frame.loc[4, "t"]
+    frame.to_csv(path, index=False)
+    result = muas("info", str(path))
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("muas: error: ")
+    assert "bad.csv: trajectory 'T0', row 6: duplicate t" in lines[0]
+
+
+def test_debug_shows_the_traceback(tmp_path: Path) -> None:
+    result = muas("--debug", "info", str(tmp_path / "missing.parquet"))
+    assert result.returncode == 2
+    assert "Traceback" in result.stderr
+
+
+def test_bad_usage_exits_2() -> None:
+    assert muas("info").returncode == 2
+    assert muas("no-such-command").returncode == 2
+    assert muas("import-adsb", "x.json", "--out", "y.parquet", "--dt", "abc").returncode == 2
+
+
+def test_import_adsb_writes_a_valid_table(adsb_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "sub" / "traffic.parquet"
+    result = muas(
+        "import-adsb",
+        str(adsb_dir / "rega_zh.json.gz"),
+        str(adsb_dir / "ajaccio.json.gz"),
+        "--out",
+        str(out),
+        "--dt",
+        "1",
+    )
+    assert result.returncode == 0, result.stderr
+    assert "read 2968 state vectors of 2 aircraft from 2 file(s)" in result.stdout
+    assert "wrote 2 trajectories" in result.stdout
+    assert read_table(out).n_trajectories == 2
+
+
+@pytest.mark.parametrize(
+    ("make_input", "message"),
+    [
+        (lambda d: d / "missing.json", "missing.json: no such file"),
+        (lambda d: _write(d / "junk.json.gz", b"\x1f\x8b\x08garbage"), "junk.json.gz: cannot read"),
+        (lambda d: _write(d / "cols.csv", b"a,b\n1,2\n"), "missing ADS-B column(s) timestamp"),
+    ],
+)
+def test_import_adsb_bad_input_leaves_nothing(tmp_path: Path, make_input, message: str) -> None:
+    source = make_input(tmp_path)
+    out = tmp_path / "out.parquet"
+    result = muas("import-adsb", str(source), "--out", str(out))
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
+
+
+def test_import_adsb_rejects_a_bad_out_suffix(adsb_dir: Path, tmp_path: Path) -> None:
+    result = muas(
+        "import-adsb", str(adsb_dir / "rega_zh.json.gz"), "--out", str(tmp_path / "x.txt")
+    )
+    assert result.returncode == 2
+    assert "unknown table format '.txt'" in result.stderr
+
+
+def test_bench_quick_writes_json(tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    result = muas("bench", "--quick", "--only", "data.table", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    document = json.loads(out.read_text())
+    assert [r["name"] for r in document] == ["data.table.read"]
+    record = document[0]
+    assert {"name", "median_s", "p95_s", "max_s", "n"} <= record.keys()
+    assert 0 < record["median_s"] <= record["p95_s"] <= record["max_s"]
+    assert muas("bench", "--only", "nothing.here").returncode == 2
+
+
+def _write(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path

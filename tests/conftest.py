@@ -1,0 +1,43 @@
+"""Shared fixtures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+FIXTURES = Path(__file__).parent / "fixtures"
+
+
+@pytest.fixture
+def adsb_dir() -> Path:
+    """Folder of real ADS-B samples (see fixtures/adsb/README.md)."""
+    return FIXTURES / "adsb"
+
+
+def straight_frame(n_traj: int = 2, n_points: int = 20, dt: float = 0.5) -> pd.DataFrame:
+    """A valid trajectory table frame: straight, level tracks."""
+    t = np.arange(n_points) * dt
+    rows = []
+    for k in range(n_traj):
+        rows.append(
+            pd.DataFrame(
+                {
+                    "traj_id": f"T{k}",
+                    "t": t,
+                    "x": 10.0 * k + 30.0 * t,
+                    "y": -5.0 * t,
+                    "z": 300.0 + 0.0 * t,
+                    "maneuver": "level",
+                    "role": "manned",
+                }
+            )
+        )
+    return pd.concat(rows, ignore_index=True)
+
+
+@pytest.fixture
+def frame() -> pd.DataFrame:
+    return straight_frame()

@@ -1,0 +1,174 @@
+"""ADS-B import on real OpenSky samples and on broken feeds."""
+
+from __future__ import annotations
+
+import gzip
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from muas.data import (
+    AdsbImportSettings,
+    AdsbInputError,
+    GeodeticOrigin,
+    import_state_vectors,
+    read_table,
+    write_table,
+)
+from muas.data.adsb import epoch_seconds, read_state_vectors, reject_jumps
+
+SAMPLES = ["rega_zh", "rega_sg", "belevingsvlucht", "ajaccio", "alpi_italiane"]
+
+
+@pytest.mark.parametrize("name", SAMPLES)
+def test_real_flights_become_valid_tables(adsb_dir: Path, name: str, tmp_path: Path) -> None:
+    table, summary = import_state_vectors([adsb_dir / f"{name}.json.gz"])
+    back = read_table(write_table(table, tmp_path / "out.parquet"))  # validates again
+    assert back.n_trajectories == summary.trajectories >= 1
+    for _, rows in back.groups():
+        steps = np.diff(rows["t"].to_numpy())
+        np.testing.assert_allclose(steps, 1.0, atol=1e-6)  # resampled to --dt
+        assert rows["t"].iloc[-1] - rows["t"].iloc[0] >= 30.0
+        positions = rows[["x", "y", "z"]].to_numpy()
+        speed_from_positions = np.linalg.norm(np.diff(positions, axis=0), axis=1) / steps
+        assert speed_from_positions.max() < 400.0  # no impossible jump survives
+        reported = np.linalg.norm(rows[["vx", "vy"]].to_numpy(), axis=1)
+        assert reported.max() < 300.0
+    assert back.metadata["dt_s"] == 1.0
+    assert back.origin is not None
+
+
+def test_drop_counts_on_real_flights(adsb_dir: Path) -> None:
+    # Regression figures for these files; each count was inspected by hand.
+    _, zurich = import_state_vectors([adsb_dir / "rega_zh.json.gz"])
+    assert zurich.rows_read == 339
+    assert dict(zurich.dropped) == {"stale position (repeated while moving)": 3}
+    assert zurich.trajectories == 1
+    _, tour = import_state_vectors([adsb_dir / "belevingsvlucht.json.gz"])
+    assert tour.rows_read == 16_005
+    assert tour.dropped["impossible jump (speed beyond limits)"] == 179
+    assert tour.dropped["stale position (repeated while moving)"] == 360
+    _, gallen = import_state_vectors([adsb_dir / "rega_sg.json.gz"])
+    assert gallen.dropped["stale position (repeated while moving)"] == 126
+    assert gallen.pieces_too_short == 19
+
+
+def test_reported_velocity_agrees_with_positions(adsb_dir: Path) -> None:
+    # Checks the units: knots, degrees clockwise from north, ft/min.
+    table, _ = import_state_vectors([adsb_dir / "rega_zh.json.gz"])
+    rows = table.frame
+    from_positions = np.gradient(rows[["x", "y", "z"]].to_numpy(), rows["t"].to_numpy(), axis=0)
+    reported = rows[["vx", "vy", "vz"]].to_numpy()
+    error = np.median(np.abs(from_positions - reported), axis=0)
+    assert error[0] < 3.0  # m/s, east
+    assert error[1] < 3.0  # m/s, north
+    assert error[2] < 2.0  # m/s, vertical
+
+
+def test_altitude_in_feet_becomes_metres(adsb_dir: Path) -> None:
+    raw = read_state_vectors(adsb_dir / "rega_zh.json.gz")
+    first = raw.iloc[0]
+    origin = GeodeticOrigin(float(first["latitude"]), float(first["longitude"]), 0.0)
+    table, _ = import_state_vectors([raw], AdsbImportSettings(origin=origin))
+    row = table.frame.iloc[0]
+    assert row["z"] == pytest.approx(first["altitude"] * 0.3048, abs=1.0)
+    assert abs(row["x"]) < 50
+    assert abs(row["y"]) < 50
+
+
+def test_every_file_format_gives_the_same_table(adsb_dir: Path, tmp_path: Path) -> None:
+    raw = read_state_vectors(adsb_dir / "rega_zh.json.gz")
+    raw.to_csv(tmp_path / "s.csv", index=False)
+    raw.to_csv(tmp_path / "s.csv.gz", index=False)
+    raw.to_parquet(tmp_path / "s.parquet")
+    raw.to_json(tmp_path / "s.jsonl", orient="records", lines=True)
+    reference, _ = import_state_vectors([adsb_dir / "rega_zh.json.gz"])
+    for name in ("s.csv", "s.csv.gz", "s.parquet", "s.jsonl"):
+        table, _ = import_state_vectors([tmp_path / name])
+        pd.testing.assert_frame_equal(table.frame, reference.frame, check_exact=False, rtol=1e-9)
+
+
+def test_traffic_like_objects_and_datetime_stamps(adsb_dir: Path) -> None:
+    raw = read_state_vectors(adsb_dir / "rega_zh.json.gz")
+    reference, _ = import_state_vectors([raw])
+
+    class Flight:  # what traffic.core.Flight exposes: a .data DataFrame
+        def __init__(self, data: pd.DataFrame) -> None:
+            self.data = data
+
+    as_datetimes = raw.assign(timestamp=pd.to_datetime(raw["timestamp"], unit="ms", utc=True))
+    table, _ = import_state_vectors([Flight(as_datetimes)])
+    pd.testing.assert_frame_equal(table.frame, reference.frame)
+    as_text = raw.assign(timestamp=as_datetimes["timestamp"].dt.strftime("%Y-%m-%dT%H:%M:%SZ"))
+    table, _ = import_state_vectors([as_text])
+    pd.testing.assert_frame_equal(table.frame, reference.frame)
+
+
+def test_garbage_rows_are_dropped_and_counted(adsb_dir: Path) -> None:
+    raw = read_state_vectors(adsb_dir / "rega_zh.json.gz")
+    broken = raw.copy()
+    broken.loc[10, "latitude"] = 95.0
+    broken.loc[11, "longitude"] = np.nan
+    broken.loc[12, "altitude"] = 99_999.0
+    broken.loc[13, "timestamp"] = None
+    broken.loc[14, "icao24"] = None
+    broken.loc[200, "latitude"] += 0.5  # a 55 km spoofed jump for one sample
+    _, summary = import_state_vectors([broken])
+    assert summary.dropped["latitude missing or beyond ±90°"] == 1
+    assert summary.dropped["longitude missing or beyond ±180°"] == 1
+    assert summary.dropped["altitude missing or outside [-2000, 60000] ft"] == 1
+    assert summary.dropped["time stamp missing or unreadable"] == 1
+    assert summary.dropped["icao24 missing"] == 1
+    assert summary.dropped["impossible jump (speed beyond limits)"] == 1
+    assert summary.trajectories == 1
+
+
+def test_time_error_splits_the_track(adsb_dir: Path) -> None:
+    raw = read_state_vectors(adsb_dir / "rega_zh.json.gz")
+    shifted = raw.copy()
+    shifted.loc[150:160, "timestamp"] += 3_600_000  # one hour late, in milliseconds
+    _, summary = import_state_vectors([shifted])
+    assert summary.gap_splits == 2
+    assert summary.pieces_too_short == 1  # the 11 late samples
+    assert summary.trajectories == 2
+
+
+def test_reject_jumps_confirms_a_real_discontinuity() -> None:
+    t = np.arange(20.0)
+    enu = np.column_stack([50.0 * t, np.zeros(20), np.full(20, 500.0)])
+    enu[10:, 0] += 100_000.0  # the track continues 100 km away: a time/position reset
+    keep, split = reject_jumps(t, enu, 400.0, 120.0, confirm_samples=5)
+    assert keep.all()
+    assert np.flatnonzero(split).tolist() == [10]
+
+
+def test_unreadable_inputs(tmp_path: Path, adsb_dir: Path) -> None:
+    truncated = tmp_path / "cut.json.gz"
+    truncated.write_bytes((adsb_dir / "rega_zh.json.gz").read_bytes()[:4000])
+    with pytest.raises(AdsbInputError, match=r"cut\.json\.gz: cannot read"):
+        import_state_vectors([truncated])
+    not_json = tmp_path / "x.json"
+    not_json.write_text("hello")
+    with pytest.raises(AdsbInputError, match=r"x\.json: cannot read"):
+        import_state_vectors([not_json])
+    with gzip.open(tmp_path / "cols.json.gz", "wt") as handle:
+        handle.write('[{"timestamp": 1, "lat": 2}]')
+    with pytest.raises(AdsbInputError, match=r"missing ADS-B column\(s\) icao24, latitude"):
+        import_state_vectors([tmp_path / "cols.json.gz"])
+    (tmp_path / "x.txt").write_text("timestamp,icao24\n")
+    with pytest.raises(AdsbInputError, match="unknown ADS-B format"):
+        import_state_vectors([tmp_path / "x.txt"])
+
+
+def test_coarse_feed_hint(adsb_dir: Path) -> None:
+    settings = AdsbImportSettings(min_duration_s=100_000.0)
+    with pytest.raises(AdsbInputError, match=r"no trajectory is left after cleaning"):
+        import_state_vectors([adsb_dir / "ajaccio.json.gz"], settings)
+
+
+def test_epoch_seconds_units() -> None:
+    seconds = pd.Series([1.7e9, 1.7e9 + 1])
+    for scale in (1, 1e3, 1e6, 1e9):
+        np.testing.assert_allclose(epoch_seconds(seconds * scale), seconds)
