@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from muas.cli.progress import progress_bar
 from muas.data import (
     AdsbImportSettings,
     GeodeticOrigin,
@@ -17,8 +18,11 @@ from muas.data import (
     write_table,
 )
 from muas.data.adsb import iter_inputs
+from muas.data.generate import AIRFRAMES, MANEUVERS, GenerationSettings, generate_dataset
+from muas.data.io import ensure_writable
 from muas.data.summary import TableSummary
 from muas.data.table import table_format
+from muas.reporting.figures import plot_class_samples
 
 log = logging.getLogger("muas")
 
@@ -134,7 +138,8 @@ def import_adsb(
     Example:
       muas import-adsb day1.json.gz day2.csv --out traffic.parquet --dt 1
     """
-    table_format(out)  # fail on a bad suffix before any work
+    table_format(out)  # fail on a bad suffix or an unwritable path before any work
+    ensure_writable(out)
     settings = AdsbImportSettings(
         dt_s=dt_s,
         max_gap_steps=max_gap_steps,
@@ -150,4 +155,101 @@ def import_adsb(
     click.echo(f"wrote {out}")
 
 
-COMMANDS = [info, import_adsb]
+@click.command("generate")
+@click.option(
+    "--out", required=True, type=click.Path(path_type=Path), help="Output table (.parquet or .csv)."
+)
+@click.option(
+    "--per-class", default=100, show_default=True, type=int, help="Trajectories per class."
+)
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of every random draw.")
+@click.option("--dt", "dt_s", default=0.1, show_default=True, type=float, help="Output step, s.")
+@click.option(
+    "--duration",
+    "duration_s",
+    default=60.0,
+    show_default=True,
+    type=float,
+    help="Length of each trajectory, s.",
+)
+@click.option(
+    "--jobs",
+    default=0,
+    show_default=True,
+    type=int,
+    help="Worker processes (0: every core). Does not change the result.",
+)
+@click.option(
+    "--aircraft",
+    "aircraft",
+    multiple=True,
+    default=("c172x",),
+    show_default=True,
+    help=f"JSBSim model, repeatable ({', '.join(AIRFRAMES)}).",
+)
+@click.option(
+    "--maneuver",
+    "maneuvers",
+    multiple=True,
+    default=tuple(MANEUVERS),
+    show_default=True,
+    help="Maneuver class, repeatable.",
+)
+@click.option("--no-turbulence", is_flag=True, help="Calm air (wind only).")
+@click.option(
+    "--figures",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Also write a 3-D sample plot per class into this folder.",
+)
+def generate(
+    out: Path,
+    per_class: int,
+    seed: int,
+    dt_s: float,
+    duration_s: float,
+    jobs: int,
+    aircraft: tuple[str, ...],
+    maneuvers: tuple[str, ...],
+    no_turbulence: bool,
+    figures: Path | None,
+) -> None:
+    """Generate a six-degree-of-freedom maneuver dataset with JSBSim.
+
+    A Python autopilot flies a manned aircraft (default Cessna 172) through the
+    paper's five classes (level, circling, s_turn, dive, roll) with randomised
+    entry speed, altitude, heading, bank, timings, dive angle, pull-up load,
+    roll rate, wind and turbulence. Every flight is checked (height, airspeed
+    and load-factor envelope, the maneuver really happened); failures are
+    retried with new parameters and counted, never written. The same --seed
+    gives the same file whatever --jobs is.
+
+    \b
+    Example:
+      muas generate --out maneuvers.parquet --per-class 500 --seed 0
+    """
+    table_format(out)  # fail on a bad suffix or an unwritable path before any work
+    ensure_writable(out)
+    settings = GenerationSettings(
+        per_class=per_class,
+        seed=seed,
+        dt_s=dt_s,
+        duration_s=duration_s,
+        jobs=jobs,
+        aircraft=aircraft,
+        maneuvers=maneuvers,
+        turbulence=not no_turbulence,
+    )
+    total = per_class * len(maneuvers)
+    with progress_bar("flying", total) as advance:
+        table, report = generate_dataset(settings, advance)
+    write_table(table, out)
+    for line in report.lines():
+        log.info(line)
+    click.echo(f"wrote {report.trajectories} trajectories ({len(table)} rows) to {out}")
+    if figures is not None:
+        for path in plot_class_samples(table, figures, seed=seed):
+            click.echo(f"wrote {path}")
+
+
+COMMANDS = [info, import_adsb, generate]

@@ -23,6 +23,26 @@ def _prepare_parent(path: Path) -> None:
         raise MuasInputError(f"cannot write {path}: it is a folder")
 
 
+def _temporary_file(path: Path) -> Path:
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise MuasInputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+    os.close(fd)
+    return Path(name)
+
+
+def ensure_writable(path: Path) -> None:
+    """Fail now, before any long work, if ``path`` cannot be written.
+
+    Creates the parent folder if needed and a probe file beside ``path``
+    (removed at once); raises :class:`MuasInputError` naming the path.
+    """
+    path = Path(path)
+    _prepare_parent(path)
+    _temporary_file(path).unlink()
+
+
 @contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
@@ -30,9 +50,8 @@ def atomic_path(path: Path) -> Iterator[Path]:
     On any exception the temporary file is removed and ``path`` is untouched.
     """
     _prepare_parent(path)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(name)
+    name = _temporary_file(path)
+    tmp = name
     try:
         yield tmp
         os.replace(tmp, path)

@@ -1,0 +1,232 @@
+"""Learning windows: trajectory-level splits, sliding windows, Min–Max scaling.
+
+Splits are by trajectory (default 70/15/15, stratified by maneuver class,
+seeded), never by window, so no validation or test window shares a sample
+with a training trajectory. The normaliser is fitted on training windows only
+and travels with the model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from muas.data.resample import median_step, resample_table
+from muas.data.table import POSITION_COLUMNS, TableError, TrajectoryTable
+from muas.errors import MuasInputError
+
+FloatArray = NDArray[np.float64]
+SPLITS = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class Split:
+    """Trajectory ids of each part."""
+
+    train: tuple[str, ...]
+    val: tuple[str, ...]
+    test: tuple[str, ...]
+
+    def part(self, name: str) -> tuple[str, ...]:
+        if name not in SPLITS:
+            raise MuasInputError(f"unknown split {name!r} (choose from {', '.join(SPLITS)})")
+        ids: tuple[str, ...] = getattr(self, name)
+        return ids
+
+    def to_dict(self) -> dict[str, list[str]]:
+        return {name: list(self.part(name)) for name in SPLITS}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Sequence[str]]) -> Split:
+        return cls(*(tuple(data[name]) for name in SPLITS))
+
+
+def split_by_trajectory(
+    table: TrajectoryTable,
+    fractions: tuple[float, float, float] = (0.7, 0.15, 0.15),
+    seed: int = 0,
+    stratify: str | None = "maneuver",
+) -> Split:
+    """Assign whole trajectories to train / val / test.
+
+    Within each class of ``stratify`` (when the table has that column) the
+    ids are shuffled with ``seed`` and cut at the fractions, so every class is
+    split alike. A class with fewer than three trajectories goes to train.
+    """
+    if (
+        len(fractions) != 3
+        or any(f < 0 for f in fractions)
+        or not math.isclose(sum(fractions), 1.0)
+    ):
+        raise MuasInputError(
+            f"split fractions must be three non-negative numbers summing to 1, got {fractions}"
+        )
+    frame = table.frame
+    if stratify and stratify in frame.columns:
+        labels = frame.groupby("traj_id", sort=False)[stratify].first()
+    else:
+        labels = frame.groupby("traj_id", sort=False)["t"].first().map(lambda _: "all")
+    parts: dict[str, list[str]] = {name: [] for name in SPLITS}
+    rng = np.random.default_rng(seed)
+    for label in sorted(labels.unique()):
+        ids = sorted(str(i) for i in labels.index[labels == label])
+        order = [ids[i] for i in rng.permutation(len(ids))]
+        if len(order) < 3:
+            parts["train"].extend(order)
+            continue
+        n_val = max(1, round(fractions[1] * len(order))) if fractions[1] > 0 else 0
+        n_test = max(1, round(fractions[2] * len(order))) if fractions[2] > 0 else 0
+        n_train = len(order) - n_val - n_test
+        parts["train"].extend(order[:n_train])
+        parts["val"].extend(order[n_train : n_train + n_val])
+        parts["test"].extend(order[n_train + n_val :])
+    return Split(*(tuple(parts[name]) for name in SPLITS))
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Sliding windows cut from trajectories at one step.
+
+    ``history[i]`` are the L positions up to and including time ``t0[i]``;
+    ``future[i]`` the H positions after it.
+    """
+
+    history: FloatArray
+    """Shape (n, L, 3), metres ENU."""
+    future: FloatArray
+    """Shape (n, H, 3), metres ENU."""
+    traj_ids: NDArray[np.object_]
+    """Shape (n,): the trajectory each window comes from."""
+    maneuvers: NDArray[np.object_]
+    """Shape (n,): maneuver label, or ``""``."""
+    t0: FloatArray
+    """Shape (n,): time of the last history sample, seconds."""
+    step_s: float
+
+    def __len__(self) -> int:
+        return int(self.history.shape[0])
+
+    def select(self, mask: NDArray[np.bool_]) -> Windows:
+        return Windows(
+            self.history[mask],
+            self.future[mask],
+            self.traj_ids[mask],
+            self.maneuvers[mask],
+            self.t0[mask],
+            self.step_s,
+        )
+
+
+def at_step(table: TrajectoryTable, step_s: float, tolerance: float = 0.01) -> TrajectoryTable:
+    """The table at ``step_s``: as it is if already there, resampled if finer.
+
+    Raises:
+        TableError: the data are coarser than ``step_s`` (upsampling would
+            invent motion) or irregular with gaps longer than three steps.
+    """
+    current = median_step(table)
+    if math.isclose(current, step_s, rel_tol=tolerance):
+        steps = table.frame.groupby("traj_id", sort=False)["t"].diff().dropna()
+        if np.allclose(steps, step_s, rtol=tolerance):
+            return table
+    if current > step_s * (1 + tolerance):
+        raise TableError(
+            f"the data's step ({current:g} s) is coarser than the model's step ({step_s:g} s); "
+            "use data sampled at least as finely, or a model trained at a coarser step"
+        )
+    return resample_table(table, step_s, max_gap_s=3 * step_s + current)
+
+
+def make_windows(
+    table: TrajectoryTable,
+    history: int = 10,
+    horizon: int = 20,
+    step_s: float = 1.0,
+    stride: int = 1,
+    ids: Sequence[str] | None = None,
+) -> Windows:
+    """Cut every ``L + H`` consecutive samples (every ``stride`` starts) into a window.
+
+    Args:
+        table: trajectories at any step no coarser than ``step_s``.
+        history, horizon: L and H in steps.
+        step_s: the predictor's step; the table is resampled to it.
+        stride: start offset between consecutive windows, steps.
+        ids: only these trajectories (e.g. one split part).
+    """
+    if history < 2 or horizon < 1 or stride < 1:
+        raise MuasInputError(
+            f"need history >= 2, horizon >= 1, stride >= 1; got {history}, {horizon}, {stride}"
+        )
+    table = at_step(table, step_s)
+    wanted = set(ids) if ids is not None else None
+    span = history + horizon
+    pieces: dict[str, list[Any]] = {k: [] for k in ("history", "future", "ids", "maneuvers", "t0")}
+    for traj_id, rows in table.groups():
+        if wanted is not None and traj_id not in wanted:
+            continue
+        positions = rows[list(POSITION_COLUMNS)].to_numpy(dtype=float)
+        if len(positions) < span:
+            continue
+        starts = np.arange(0, len(positions) - span + 1, stride)
+        index = starts[:, None] + np.arange(span)[None, :]
+        cut = positions[index]
+        pieces["history"].append(cut[:, :history])
+        pieces["future"].append(cut[:, history:])
+        pieces["ids"].append(np.full(len(starts), traj_id, dtype=object))
+        label = str(rows["maneuver"].iloc[0]) if "maneuver" in rows.columns else ""
+        pieces["maneuvers"].append(np.full(len(starts), label, dtype=object))
+        pieces["t0"].append(rows["t"].to_numpy()[starts + history - 1])
+    if not pieces["history"]:
+        raise TableError(
+            f"no trajectory is long enough for a window of {history} + {horizon} steps "
+            f"at {step_s:g} s ({span * step_s:g} s)"
+        )
+    return Windows(
+        history=np.concatenate(pieces["history"]),
+        future=np.concatenate(pieces["future"]),
+        traj_ids=np.concatenate(pieces["ids"]),
+        maneuvers=np.concatenate(pieces["maneuvers"]),
+        t0=np.concatenate(pieces["t0"]),
+        step_s=step_s,
+    )
+
+
+@dataclass(frozen=True)
+class MinMaxScaler:
+    """Per-axis Min–Max scaling to [0, 1] (the paper's preprocessing, §3.1.1)."""
+
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
+
+    @classmethod
+    def fit(cls, values: FloatArray) -> MinMaxScaler:
+        """Fit on ``values`` of shape (..., 3): training data only."""
+        flat = np.asarray(values, dtype=float).reshape(-1, 3)
+        if flat.size == 0:
+            raise MuasInputError("cannot fit a scaler on no data")
+        low, high = flat.min(axis=0), flat.max(axis=0)
+        high = np.where(high - low < 1e-9, low + 1.0, high)  # a flat axis scales by 1
+        return cls(tuple(map(float, low)), tuple(map(float, high)))  # type: ignore[arg-type]
+
+    def transform(self, values: FloatArray) -> FloatArray:
+        low, high = np.asarray(self.low), np.asarray(self.high)
+        scaled: FloatArray = (np.asarray(values, dtype=float) - low) / (high - low)
+        return scaled
+
+    def inverse(self, values: FloatArray) -> FloatArray:
+        low, high = np.asarray(self.low), np.asarray(self.high)
+        restored: FloatArray = np.asarray(values, dtype=float) * (high - low) + low
+        return restored
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {"low": list(self.low), "high": list(self.high)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Sequence[float]]) -> MinMaxScaler:
+        return cls(tuple(data["low"]), tuple(data["high"]))  # type: ignore[arg-type]
