@@ -32,7 +32,8 @@ def test_every_class_is_present_and_valid(dataset) -> None:
         np.testing.assert_allclose(np.diff(rows["t"]), 0.1, atol=1e-9)
         assert rows["t"].iloc[-1] == pytest.approx(60.0)
         speed = np.linalg.norm(rows[["vx", "vy", "vz"]].to_numpy(), axis=1)
-        assert 20 < speed.min() and speed.max() < 95  # a C172 in m/s, wind included
+        assert speed.min() > 20  # a C172 in m/s, wind included
+        assert speed.max() < 95
         # Velocities agree with the positions they come with.
         from_positions = np.gradient(rows[["x", "y", "z"]].to_numpy(), rows["t"].to_numpy(), axis=0)
         error = np.abs(from_positions - rows[["vx", "vy", "vz"]].to_numpy())

@@ -37,7 +37,9 @@ def test_split_is_by_trajectory_stratified_and_seeded() -> None:
     split = split_by_trajectory(table, seed=1)
     parts = [set(split.train), set(split.val), set(split.test)]
     assert sum(len(p) for p in parts) == 40
-    assert not (parts[0] & parts[1] or parts[0] & parts[2] or parts[1] & parts[2])
+    assert not parts[0] & parts[1]
+    assert not parts[0] & parts[2]
+    assert not parts[1] & parts[2]
     for maneuver in ("level", "dive"):
         assert sum(i.startswith(maneuver) for i in split.train) == 14
         assert sum(i.startswith(maneuver) for i in split.val) == 3

@@ -12,6 +12,7 @@ import pandas as pd
 
 from muas.benchmarking.harness import BenchCase, Operation
 from muas.data import TrajectoryTable, import_state_vectors, read_table, resample_table, write_table
+from muas.data.generate import GenerationSettings, generate_dataset
 
 
 def synthetic_state_vectors(n_rows: int, seed: int = 0) -> pd.DataFrame:
@@ -85,10 +86,22 @@ def _resample(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
     return (lambda: resample_table(table, 1.0)), {"rows": n_traj * 600, "dt_s": 1.0}
 
 
+def _generate(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+    per_class = 1 if quick else 4
+    settings = GenerationSettings(per_class=per_class, seed=0)
+    return (lambda: generate_dataset(settings)), {
+        "trajectories": 5 * per_class,
+        "duration_s": settings.duration_s,
+        "dt_s": settings.dt_s,
+        "jobs": "all cores",
+    }
+
+
 def all_cases() -> list[BenchCase]:
     """Every benchmark case muas has, in pipeline order."""
     return [
         BenchCase("data.table.read", _table_read, repeats=10),
         BenchCase("data.adsb.import", _adsb_import, repeats=10),
         BenchCase("data.resample", _resample, repeats=10),
+        BenchCase("data.generate", _generate, repeats=5, quick_repeats=1, warmup=1),
     ]
