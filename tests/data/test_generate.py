@@ -81,7 +81,7 @@ def test_same_seed_same_data_whatever_the_jobs() -> None:
         ({"per_class": 0}, "--per-class must be a positive integer"),
         ({"aircraft": ("pa28",)}, "unknown aircraft 'pa28'"),
         ({"maneuvers": ("loop",)}, "unknown maneuver loop"),
-        ({"dt_s": 0.001}, "finer than the 60 Hz flight model"),
+        ({"dt_s": 0.001}, "finer than the 30 Hz recording rate"),
         ({"jobs": -1}, "--jobs must be >= 0"),
     ],
 )

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import click
 
-from muas.cli import bench_command, data_commands, demo_command
+from muas.cli import bench_command, data_commands, demo_command, prediction_commands
 
 
 def register(group: click.Group) -> None:
     """Add all commands to ``group``."""
-    for module in (data_commands, bench_command, demo_command):
+    for module in (data_commands, prediction_commands, bench_command, demo_command):
         for command in module.COMMANDS:
             group.add_command(command)

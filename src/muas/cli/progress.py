@@ -16,13 +16,13 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-Advance = Callable[[int], None]
-"""Called with the number of items just finished."""
+Advance = Callable[..., None]
+"""``advance(n=1, status=None)``: n more items done, and an optional status text."""
 
 
 @contextmanager
 def progress_bar(description: str, total: int | None) -> Iterator[Advance]:
-    """A bar on stderr while the block runs; yields an ``advance(n)`` callback.
+    """A bar on stderr while the block runs; yields ``advance(n=1, status=None)``.
 
     The bar is drawn only when stderr is a terminal, so logs and CI output stay clean.
     """
@@ -40,7 +40,9 @@ def progress_bar(description: str, total: int | None) -> Iterator[Advance]:
     ) as progress:
         task = progress.add_task(description, total=total, status="")
 
-        def advance(n: int = 1) -> None:
+        def advance(n: int = 1, status: str | None = None) -> None:
+            if status is not None:
+                progress.update(task, status=status)
             progress.advance(task, n)
 
         yield advance

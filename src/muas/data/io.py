@@ -19,6 +19,10 @@ def _prepare_parent(path: Path) -> None:
         raise MuasInputError(f"cannot create the folder for {path}: {exc.strerror or exc}") from exc
     if not os.access(path.parent, os.W_OK):
         raise MuasInputError(f"cannot write {path}: folder {path.parent} is not writable")
+
+
+def _prepare_file(path: Path) -> None:
+    _prepare_parent(path)
     if path.is_dir():
         raise MuasInputError(f"cannot write {path}: it is a folder")
 
@@ -33,13 +37,13 @@ def _temporary_file(path: Path) -> Path:
 
 
 def ensure_writable(path: Path) -> None:
-    """Fail now, before any long work, if ``path`` cannot be written.
+    """Fail now, before any long work, if the file ``path`` cannot be written.
 
     Creates the parent folder if needed and a probe file beside ``path``
     (removed at once); raises :class:`MuasInputError` naming the path.
     """
     path = Path(path)
-    _prepare_parent(path)
+    _prepare_file(path)
     _temporary_file(path).unlink()
 
 
@@ -49,9 +53,9 @@ def atomic_path(path: Path) -> Iterator[Path]:
 
     On any exception the temporary file is removed and ``path`` is untouched.
     """
-    _prepare_parent(path)
-    name = _temporary_file(path)
-    tmp = name
+    path = Path(path)
+    _prepare_file(path)
+    tmp = _temporary_file(path)
     try:
         yield tmp
         os.replace(tmp, path)
@@ -59,14 +63,30 @@ def atomic_path(path: Path) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def check_output_directory(path: Path, marker: str) -> None:
+    """Fail now if ``path`` cannot become an output folder (see :func:`atomic_directory`)."""
+    path = Path(path)
+    _prepare_parent(path)
+    if path.exists() and not path.is_dir():
+        raise MuasInputError(f"cannot write the folder {path}: a file is in the way")
+    if path.is_dir() and any(path.iterdir()) and not (path / marker).exists():
+        raise MuasInputError(
+            f"{path} exists and is not a folder muas wrote (no {marker}); "
+            "give a new or empty folder"
+        )
+
+
 @contextmanager
-def atomic_directory(path: Path) -> Iterator[Path]:
+def atomic_directory(path: Path, marker: str) -> Iterator[Path]:
     """Yield a temporary folder beside ``path``; it replaces ``path`` on success.
 
-    An existing ``path`` is replaced whole only once the new content is complete;
-    on failure the temporary folder is removed and ``path`` is untouched.
+    An existing ``path`` is replaced whole only once the new content is
+    complete, and only if it is empty or holds ``marker`` (a file muas writes
+    there): a user's folder of other files is never replaced. On failure the
+    temporary folder is removed and ``path`` is untouched.
     """
-    _prepare_parent(path)
+    path = Path(path)
+    check_output_directory(path, marker)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         yield tmp

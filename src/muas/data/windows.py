@@ -149,6 +149,7 @@ def make_windows(
     step_s: float = 1.0,
     stride: int = 1,
     ids: Sequence[str] | None = None,
+    phases: int = 1,
 ) -> Windows:
     """Cut every ``L + H`` consecutive samples (every ``stride`` starts) into a window.
 
@@ -158,18 +159,43 @@ def make_windows(
         step_s: the predictor's step; the table is resampled to it.
         stride: start offset between consecutive windows, steps.
         ids: only these trajectories (e.g. one split part).
+        phases: when the data are finer than ``step_s``, also resample with the
+            grid shifted by k·step/phases (k < phases): more windows from the
+            same trajectories (a training-set augmentation; never crosses a split).
     """
-    if history < 2 or horizon < 1 or stride < 1:
+    if history < 2 or horizon < 1 or stride < 1 or phases < 1:
         raise MuasInputError(
-            f"need history >= 2, horizon >= 1, stride >= 1; got {history}, {horizon}, {stride}"
+            "need history >= 2, horizon >= 1, stride >= 1, phases >= 1; "
+            f"got {history}, {horizon}, {stride}, {phases}"
+        )
+    if ids is not None:
+        keep = table.frame["traj_id"].isin(set(ids))
+        if not keep.any():
+            raise TableError("none of the requested trajectories is in the table")
+        table = table.replace_frame(table.frame[keep])
+    if phases > 1 and median_step(table) < step_s * 0.99:
+        parts = [
+            make_windows(
+                table.replace_frame(table.frame.assign(t=table.frame["t"] - k * step_s / phases)),
+                history,
+                horizon,
+                step_s,
+                stride,
+            )
+            for k in range(phases)
+        ]
+        return Windows(
+            history=np.concatenate([w.history for w in parts]),
+            future=np.concatenate([w.future for w in parts]),
+            traj_ids=np.concatenate([w.traj_ids for w in parts]),
+            maneuvers=np.concatenate([w.maneuvers for w in parts]),
+            t0=np.concatenate([w.t0 for w in parts]),
+            step_s=step_s,
         )
     table = at_step(table, step_s)
-    wanted = set(ids) if ids is not None else None
     span = history + horizon
     pieces: dict[str, list[Any]] = {k: [] for k in ("history", "future", "ids", "maneuvers", "t0")}
     for traj_id, rows in table.groups():
-        if wanted is not None and traj_id not in wanted:
-            continue
         positions = rows[list(POSITION_COLUMNS)].to_numpy(dtype=float)
         if len(positions) < span:
             continue

@@ -6,14 +6,19 @@ so no global figure state is touched and nothing needs a display.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from numpy.typing import NDArray
 
 from muas.data.io import atomic_path
 from muas.data.table import TrajectoryTable
+from muas.data.windows import Windows
+
+FloatArray = NDArray[np.float64]
 
 
 def save_figure(figure: Figure, path: Path, dpi: int = 120) -> Path:
@@ -55,4 +60,63 @@ def plot_class_samples(
     for maneuver in sorted(table.frame["maneuver"].unique()):
         figure = class_sample_figure(table, str(maneuver), per_class, seed)
         paths.append(save_figure(figure, Path(out_dir) / f"samples_{maneuver}.png"))
+    return paths
+
+
+def prediction_figure(
+    history: FloatArray,
+    truth: FloatArray,
+    forecasts: Mapping[str, FloatArray],
+    title: str,
+) -> Figure:
+    """3-D plot of one window: history, true future and every model's forecast (like Figs. 4–8).
+
+    Args:
+        history: (L, 3) metres; truth: (H, 3); forecasts: model -> (H, 3).
+    """
+    origin = history[-1] * np.array([1.0, 1.0, 0.0])
+    figure = Figure(figsize=(6.0, 4.8))
+    axes = figure.add_subplot(projection="3d")
+    h, f = history - origin, truth - origin
+    axes.plot(h[:, 0], h[:, 1], h[:, 2], color="black", linewidth=2, label="history")
+    axes.plot(f[:, 0], f[:, 1], f[:, 2], color="black", linestyle="--", linewidth=2, label="truth")
+    for name, predicted in forecasts.items():
+        p = predicted - origin
+        axes.plot(p[:, 0], p[:, 1], p[:, 2], linewidth=1.3, label=name)
+    axes.set_xlabel("east [m]")
+    axes.set_ylabel("north [m]")
+    axes.set_zlabel("up [m]")
+    axes.set_title(title)
+    axes.legend(fontsize=7, loc="upper left")
+    return figure
+
+
+def representative_window(errors: FloatArray) -> int:
+    """Index of the window whose error is the median one: a typical case, not a chosen one."""
+    order = np.argsort(errors)
+    return int(order[len(order) // 2])
+
+
+def prediction_figures(
+    forecasts: Mapping[str, FloatArray], windows: Windows, folder: Path
+) -> list[Path]:
+    """One :func:`prediction_figure` per maneuver class, ``folder/prediction_<class>.png``.
+
+    The window shown is the one with the median constant-velocity error of its
+    class (the first model's when there is no ``cv``).
+    """
+    labels = windows.maneuvers.astype(str)
+    reference = forecasts.get("cv", next(iter(forecasts.values())))
+    paths = []
+    for label in sorted(set(labels)):
+        index = np.flatnonzero(labels == label)
+        errors = np.linalg.norm(reference[index] - windows.future[index], axis=-1).mean(axis=1)
+        i = int(index[representative_window(errors)])
+        figure = prediction_figure(
+            windows.history[i],
+            windows.future[i],
+            {name: f[i] for name, f in forecasts.items()},
+            f"{label or 'all'}: window from {windows.traj_ids[i]}",
+        )
+        paths.append(save_figure(figure, Path(folder) / f"prediction_{label or 'all'}.png"))
     return paths

@@ -68,8 +68,8 @@ class GenerationSettings:
             raise MuasInputError(f"--per-class must be a positive integer, got {self.per_class}")
         if not (math.isfinite(self.dt_s) and 0 < self.dt_s <= 10):
             raise MuasInputError(f"--dt must be in (0, 10] seconds, got {self.dt_s}")
-        if self.dt_s < 1.0 / 60.0:
-            raise MuasInputError(f"--dt {self.dt_s} is finer than the 60 Hz flight model")
+        if self.dt_s < 1.0 / 30.0 - 1e-12:
+            raise MuasInputError(f"--dt {self.dt_s} is finer than the 30 Hz recording rate")
         if not (math.isfinite(self.duration_s) and self.duration_s >= 10 * self.dt_s):
             raise MuasInputError(f"duration must be at least 10 steps, got {self.duration_s} s")
         for model in self.aircraft:

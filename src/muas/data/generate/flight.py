@@ -153,10 +153,12 @@ def fly(spec: FlightSpec) -> FlightRecord:
     track: list[tuple[float, ...]] = []
     heading_unwrapped = 0.0
     last_heading = None
-    k = 0
-    for step in range(n_steps + 1):
+    # One pass per control step (30 Hz): read, check, control, then advance the
+    # flight model CONTROL_EVERY steps. The track is recorded at the control
+    # rate, which bounds the finest output step at 1/30 s.
+    for k in range(n_control):
         values = {key: node.get_double_value() for key, node in nodes.items()}
-        t = step / FLIGHT_MODEL_RATE_HZ
+        t = k * control_dt
         track.append(
             (
                 t,
@@ -168,59 +170,57 @@ def fly(spec: FlightSpec) -> FlightRecord:
                 -values["vd"] * FOOT_M,
             )
         )
-        if step % CONTROL_EVERY == 0:
-            if values["agl"] * FOOT_M < MIN_HEIGHT_M:
-                raise FlightRejected(f"below {MIN_HEIGHT_M:.0f} m above ground at t={t:.1f} s")
-            if not stall <= values["vc"] <= airframe.vne_kts:
-                raise FlightRejected(
-                    f"airspeed {values['vc']:.0f} kt left the envelope at t={t:.1f} s"
-                )
-            load = -values["nz"]
-            if not airframe.min_load_factor <= load <= airframe.max_load_factor:
-                raise FlightRejected(f"load factor {load:.2f} g beyond the limits at t={t:.1f} s")
-            heading = values["heading"]
-            if last_heading is not None:
-                heading_unwrapped += math.atan2(
-                    math.sin(heading - last_heading), math.cos(heading - last_heading)
-                )
-            else:
-                heading_unwrapped = heading
-            last_heading = heading
-            state = AircraftState(
-                bank_rad=values["bank"],
-                pitch_rad=values["pitch"],
-                heading_rad=heading,
-                roll_rate_rps=values["p"],
-                pitch_rate_rps=values["q"],
-                altitude_m=values["h"] * FOOT_M,
-                climb_rate_mps=values["hdot"] * FOOT_M,
-                airspeed_mps=values["vc"] * KNOT_MPS,
-                true_airspeed_mps=values["vt"] * FOOT_M,
-                sideslip_rad=values["beta"],
-                dynamic_pressure_pa=values["qbar"] * _PSF_PA,
-                load_factor=load,
+        if values["agl"] * FOOT_M < MIN_HEIGHT_M:
+            raise FlightRejected(f"below {MIN_HEIGHT_M:.0f} m above ground at t={t:.1f} s")
+        if not stall <= values["vc"] <= airframe.vne_kts:
+            raise FlightRejected(f"airspeed {values['vc']:.0f} kt left the envelope at t={t:.1f} s")
+        load = -values["nz"]
+        if not airframe.min_load_factor <= load <= airframe.max_load_factor:
+            raise FlightRejected(f"load factor {load:.2f} g beyond the limits at t={t:.1f} s")
+        heading = values["heading"]
+        if last_heading is not None:
+            heading_unwrapped += math.atan2(
+                math.sin(heading - last_heading), math.cos(heading - last_heading)
             )
-            history[k] = (
-                t,
-                state.bank_rad,
-                state.pitch_rad,
-                heading_unwrapped,
-                state.altitude_m,
-                state.airspeed_mps,
-                load,
-            )
-            k += 1
-            controls = pilot.update(state, maneuver.command(t, state), control_dt)
-            write["aileron"].set_double_value(controls.aileron)
-            write["elevator"].set_double_value(controls.elevator)
-            write["rudder"].set_double_value(controls.rudder)
-            write["throttle"].set_double_value(controls.throttle)
-        if step < n_steps:
+        else:
+            heading_unwrapped = heading
+        last_heading = heading
+        state = AircraftState(
+            bank_rad=values["bank"],
+            pitch_rad=values["pitch"],
+            heading_rad=heading,
+            roll_rate_rps=values["p"],
+            pitch_rate_rps=values["q"],
+            altitude_m=values["h"] * FOOT_M,
+            climb_rate_mps=values["hdot"] * FOOT_M,
+            airspeed_mps=values["vc"] * KNOT_MPS,
+            true_airspeed_mps=values["vt"] * FOOT_M,
+            sideslip_rad=values["beta"],
+            dynamic_pressure_pa=values["qbar"] * _PSF_PA,
+            load_factor=load,
+        )
+        history[k] = (
+            t,
+            state.bank_rad,
+            state.pitch_rad,
+            heading_unwrapped,
+            state.altitude_m,
+            state.airspeed_mps,
+            load,
+        )
+        if k == n_control - 1:
+            break
+        controls = pilot.update(state, maneuver.command(t, state), control_dt)
+        write["aileron"].set_double_value(controls.aileron)
+        write["elevator"].set_double_value(controls.elevator)
+        write["rudder"].set_double_value(controls.rudder)
+        write["throttle"].set_double_value(controls.throttle)
+        for _ in range(CONTROL_EVERY):
             fdm.run()
     samples = np.array(track)
     if not np.isfinite(samples).all():
         raise FlightRejected("non-finite state")
-    recorded = FlightHistory(*history[:k].T)
+    recorded = FlightHistory(*history.T)
     reason = maneuver.check(recorded)
     if reason is not None:
         raise FlightRejected(reason)

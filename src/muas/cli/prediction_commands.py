@@ -1,0 +1,148 @@
+"""Prediction commands: ``train`` and ``evaluate``."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from dataclasses import replace
+from pathlib import Path
+
+import click
+
+from muas.cli.progress import progress_bar
+from muas.data import read_table
+from muas.data.io import atomic_directory, check_output_directory
+from muas.errors import MuasInputError
+from muas.prediction.evaluation import (
+    evaluation_windows,
+    forecast_all,
+    interval_coverage,
+    noisy,
+    table2,
+)
+from muas.prediction.pipeline import PRESETS, TrainingPlan, train_models, train_settings
+from muas.prediction.store import load_bundle, save_bundle
+from muas.prediction.training import EpochCallback
+from muas.reporting.figures import prediction_figures
+from muas.reporting.tables import table2_markdown
+
+log = logging.getLogger("muas")
+
+
+@click.command("train")
+@click.option("--data", required=True, type=click.Path(path_type=Path), help="Trajectory table.")
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="Model directory.")
+@click.option(
+    "--preset",
+    type=click.Choice(list(PRESETS)),
+    default="default",
+    show_default=True,
+    help="'default': track-aligned input, direct output, small networks (CPU); "
+    "'paper': absolute Min-Max input, one-step rollout, 2 x 1000 LSTM (GPU).",
+)
+@click.option("--epochs", type=int, default=None, help="Maximum epochs (default: the preset's).")
+@click.option(
+    "--seed", default=0, show_default=True, type=int, help="Split, init and shuffle seed."
+)
+@click.option(
+    "--network",
+    "networks",
+    multiple=True,
+    type=click.Choice(["cnn", "lstm"]),
+    default=("cnn", "lstm"),
+    show_default=True,
+    help="Networks to train.",
+)
+def train(
+    data: Path, out: Path, preset: str, epochs: int | None, seed: int, networks: tuple[str, ...]
+) -> None:
+    """Train the CNN, LSTM and EKF-LSTM and calibrate CV, CTR and EKF.
+
+    The data are split by trajectory (70/15/15 per maneuver class, seeded);
+    networks train with MSE and Adam, batch 32, shuffled, keeping the best
+    validation checkpoint. The model directory holds weights, scalers,
+    settings, validation RMSE(t) of every model, and the split.
+
+    \b
+    Example:
+      muas train --data maneuvers.parquet --out models/ --epochs 60
+    """
+    check_output_directory(out, "config.json")
+    table = read_table(data)
+    plan = TrainingPlan(preset=preset, epochs=epochs, seed=seed, networks=networks)
+    with contextlib.ExitStack() as stack:
+
+        def on_epoch(name: str) -> EpochCallback:
+            total = train_settings(plan, name).max_epochs
+            advance = stack.enter_context(progress_bar(f"training {name}", total))
+
+            def callback(epoch: int, train_loss: float, val_loss: float) -> None:
+                advance(1, status=f"loss {train_loss:.4g} / val {val_loss:.4g}")
+
+            return callback
+
+        bundle = train_models(table, plan, on_epoch)
+    save_bundle(bundle, out)
+    click.echo(f"wrote {out}")
+
+
+@click.command("evaluate")
+@click.option("--data", required=True, type=click.Path(path_type=Path), help="Trajectory table.")
+@click.option(
+    "--model-dir", required=True, type=click.Path(path_type=Path), help="From muas train."
+)
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="Report folder.")
+@click.option("--horizon", type=int, default=None, help="Steps to score (default: the model's H).")
+@click.option(
+    "--noise",
+    "noise_m",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Add N(0, σ²) position noise to the histories, m.",
+)
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the noise.")
+def evaluate(
+    data: Path, model_dir: Path, out: Path, horizon: int | None, noise_m: float, seed: int
+) -> None:
+    """Score every model on held-out trajectories: Table 2 and one figure per class.
+
+    Uses the model's test split when DATA is its training set, else every
+    trajectory of DATA the model never saw. Writes table2.csv
+    (maneuver, metric, model, value), table2.md (with the paper's figures),
+    coverage.csv (share of errors inside ±1.96 RMSE(t)) and
+    figures/prediction_<class>.png.
+
+    \b
+    Example:
+      muas evaluate --data maneuvers.parquet --model-dir models/ --out report/
+    """
+    check_output_directory(out, "table2.csv")
+    if noise_m < 0:
+        raise MuasInputError(f"--noise must be >= 0, got {noise_m}")
+    bundle = load_bundle(model_dir)
+    if horizon is not None and not 1 <= horizon <= bundle.horizon:
+        raise MuasInputError(
+            f"--horizon must be in 1..{bundle.horizon} (the model's), got {horizon}"
+        )
+    table = read_table(data)
+    windows = evaluation_windows(table, bundle.split, bundle.history, bundle.horizon, bundle.step_s)
+    history = noisy(windows.history, noise_m, seed)
+    steps = horizon or bundle.horizon
+    forecasts = {k: v[:, :steps] for k, v in forecast_all(bundle.predictors, history).items()}
+    truncated = replace(windows, future=windows.future[:, :steps])
+    results = table2(forecasts, truncated)
+    coverage = interval_coverage(bundle.predictors, history, windows.future)
+    with atomic_directory(out, "table2.csv") as tmp:
+        results[["maneuver", "metric", "model", "value"]].to_csv(tmp / "table2.csv", index=False)
+        (tmp / "table2.md").write_text(table2_markdown(results))
+        coverage.to_csv(tmp / "coverage.csv", index=False)
+        for path in prediction_figures(forecasts, truncated, tmp / "figures"):
+            log.info("figure %s", path.name)
+    average = results[(results["maneuver"] == "average") & (results["metric"] == "ADE")]
+    for _, row in average.iterrows():
+        click.echo(f"{row['model']:>9s}  ADE {row['value']:8.1f} m")
+    click.echo(f"wrote {out}")
+
+
+COMMANDS = [train, evaluate]

@@ -1,0 +1,44 @@
+"""Validation-calibrated uncertainty for any predictor."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from muas.prediction.base import FloatArray, Forecast, Predictor, rmse_per_step
+
+
+@dataclass(frozen=True)
+class Calibrated:
+    """``inner``'s forecasts with the RMSE(t) measured on validation windows."""
+
+    inner: Predictor
+    step_rmse: FloatArray
+    """Shape (H,): per-axis validation RMSE at each step, metres."""
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    @property
+    def history(self) -> int:
+        return self.inner.history
+
+    @property
+    def horizon(self) -> int:
+        return self.inner.horizon
+
+    @property
+    def step_s(self) -> float:
+        return self.inner.step_s
+
+    def forecast(self, history: FloatArray) -> Forecast:
+        raw = self.inner.forecast(history)
+        rmse = np.broadcast_to(self.step_rmse, raw.rmse.shape).copy()
+        return Forecast(mean=raw.mean, rmse=rmse, covariance=raw.covariance)
+
+
+def calibrate(predictor: Predictor, history: FloatArray, future: FloatArray) -> Calibrated:
+    """Measure ``predictor``'s RMSE(t) on validation windows and attach it."""
+    return Calibrated(predictor, rmse_per_step(predictor.forecast(history).mean, future))

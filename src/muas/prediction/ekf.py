@@ -1,0 +1,136 @@
+"""Constant-acceleration Kalman filter (the paper's EKF, Table 1) and its kernels.
+
+State ``[x, y, z, vx, vy, vz, ax, ay, az]``, measurement ``H = [I3, 0]``. With
+a linear transition the EKF is the Kalman filter; the kernels below are the
+pure (x, P, F, Q) functions of the filter, batched over aircraft on the
+state. Because F, Q, R and P0 are shared, every aircraft with the same
+measurement schedule has the same covariance and gain sequence: the
+covariance is propagated once, the states as a batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from muas.prediction.base import FloatArray, Forecast, check_history
+
+STATE_SIZE = 9
+MEASUREMENT = np.hstack([np.eye(3), np.zeros((3, 6))])
+"""H = [I3, 0]: positions are measured."""
+
+
+def ca_transition(dt_s: float) -> FloatArray:
+    """Constant-acceleration transition F (9, 9) for a step of ``dt_s`` seconds."""
+    block = np.array([[1.0, dt_s, 0.5 * dt_s**2], [0.0, 1.0, dt_s], [0.0, 0.0, 1.0]])
+    return np.kron(block, np.eye(3))
+
+
+def kf_predict(
+    x: FloatArray, p: FloatArray, f: FloatArray, q: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Time update: ``x`` (n, 9) -> F x, ``p`` (9, 9) -> F P Fᵀ + Q."""
+    return x @ f.T, f @ p @ f.T + q
+
+
+def kf_gain(p: FloatArray, h: FloatArray, r: FloatArray) -> FloatArray:
+    """Kalman gain K = P Hᵀ (H P Hᵀ + R)⁻¹, shape (9, 3)."""
+    innovation = h @ p @ h.T + r
+    gain = np.linalg.solve(innovation, h @ p).T
+    return np.asarray(gain, dtype=np.float64)
+
+
+def kf_update(
+    x: FloatArray, p: FloatArray, z: FloatArray, h: FloatArray, r: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Measurement update with ``z`` (n, 3): x + K (z − H x), (I − K H) P (Joseph form)."""
+    gain = kf_gain(p, h, r)
+    x = x + (z - x @ h.T) @ gain.T
+    identity = np.eye(p.shape[0])
+    joseph = identity - gain @ h
+    return x, joseph @ p @ joseph.T + gain @ r @ gain.T
+
+
+@dataclass(frozen=True)
+class EkfSettings:
+    """Noise settings of the filter (Table 1 by default)."""
+
+    process_noise: float = 10.0
+    """Q = process_noise · I9 per step (Table 1: 10)."""
+    measurement_noise: float = 120.0
+    """R0 = measurement_noise · I3, m² (Table 1: 120)."""
+    initial_covariance: tuple[float, ...] = field(
+        default=(1.0, 1.0, 1.0, 400.0, 400.0, 400.0, 1.0, 1.0, 1.0)
+    )
+    """Diagonal of P0 (Table 1)."""
+
+    def q(self) -> FloatArray:
+        return self.process_noise * np.eye(STATE_SIZE)
+
+    def r(self) -> FloatArray:
+        return self.measurement_noise * np.eye(3)
+
+    def p0(self) -> FloatArray:
+        return np.diag(np.asarray(self.initial_covariance, dtype=float))
+
+
+def filter_history(
+    windows: FloatArray, f: FloatArray, settings: EkfSettings
+) -> tuple[FloatArray, FloatArray]:
+    """Run the filter over measured histories (n, L, 3); the state and covariance after the last.
+
+    Initialised at the first measurement with zero velocity and acceleration
+    and covariance P0, then updated with every later measurement.
+    """
+    n = windows.shape[0]
+    x = np.zeros((n, STATE_SIZE))
+    x[:, :3] = windows[:, 0]
+    p = settings.p0()
+    q, r = settings.q(), settings.r()
+    for k in range(1, windows.shape[1]):
+        x, p = kf_predict(x, p, f, q)
+        x, p = kf_update(x, p, windows[:, k], MEASUREMENT, r)
+    return x, p
+
+
+def propagate(
+    x: FloatArray, p: FloatArray, f: FloatArray, q: FloatArray, steps: int
+) -> tuple[FloatArray, FloatArray]:
+    """Open-loop prediction: states (n, steps, 9) and shared covariances (steps, 9, 9)."""
+    states = np.empty((x.shape[0], steps, STATE_SIZE))
+    covariances = np.empty((steps, STATE_SIZE, STATE_SIZE))
+    for k in range(steps):
+        x, p = kf_predict(x, p, f, q)
+        states[:, k], covariances[k] = x, p
+    return states, covariances
+
+
+@dataclass(frozen=True)
+class KalmanPredictor:
+    """The paper's EKF baseline: filter the history, then predict open loop.
+
+    The forecast covariance is the filter's, P_k = F P Fᵀ + Q per step; with
+    Table 1's Q = 10·I it grows fast, which is why ``rmse`` is usually
+    replaced by the validation RMSE(t) before use.
+    """
+
+    history: int = 10
+    horizon: int = 20
+    step_s: float = 1.0
+    settings: EkfSettings = field(default_factory=EkfSettings)
+    name: str = "ekf"
+
+    def forecast(self, history: FloatArray) -> Forecast:
+        windows = check_history(history, self.history, self.name)
+        f = ca_transition(self.step_s)
+        x, p = filter_history(windows, f, self.settings)
+        states, covariances = propagate(x, p, f, self.settings.q(), self.horizon)
+        position_cov = covariances[:, :3, :3]
+        rmse = np.sqrt(np.trace(position_cov, axis1=1, axis2=2) / 3.0)
+        n = windows.shape[0]
+        return Forecast(
+            mean=states[..., :3],
+            rmse=np.broadcast_to(rmse, (n, self.horizon)).copy(),
+            covariance=np.broadcast_to(position_cov, (n, *position_cov.shape)).copy(),
+        )

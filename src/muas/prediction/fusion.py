@@ -1,0 +1,163 @@
+"""EKF–LSTM fusion (paper §2.1.2, eqs. 1–2), in both uses of SPEC §4.
+
+Reading of the paper's equations. Eq. 1 makes the LSTM's one-step output the
+prior mean, x̂_t|t−1 = LSTM(X_1..X_t), while the covariance is propagated
+kinematically, P_t|t−1 = F P Fᵀ + Q; eq. 2 corrects with an observation z_t
+through the Kalman gain. The paper does not say what z_t is when forecasting
+(there are no future measurements), so muas implements both readings:
+
+1. **Tracking** (:class:`EkfLstmTracker`): z_t is the noisy measurement. The
+   prior position is the LSTM's one-step prediction from the last L filtered
+   positions; velocity and acceleration come from the kinematic transition.
+   This is the filter of the closed loop.
+2. **Forecasting** (:class:`EkfLstmPredictor`): the history is filtered
+   (Table 1's filter, measurement R0), then rolled forward: at each future
+   step the constant-acceleration prior F x is corrected with the LSTM's
+   rolled-out prediction as a pseudo-observation whose noise R_k is the
+   LSTM's per-axis residual variance at horizon step k on the validation
+   split. Q is chosen on the validation split from a grid (Table 1's 10·I
+   among them), so the fusion is never worse than the LSTM there; where the
+   LSTM is much better than the kinematic prior, the chosen Q is large and
+   the fused forecast follows the LSTM. The fused covariance is the
+   forecast's covariance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from muas.prediction.base import FloatArray, Forecast, check_history, error_metrics
+from muas.prediction.ekf import (
+    MEASUREMENT,
+    STATE_SIZE,
+    EkfSettings,
+    ca_transition,
+    filter_history,
+    kf_predict,
+    kf_update,
+)
+from muas.prediction.neural import NeuralPredictor
+
+Q_GRID = (1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4)
+"""Process-noise levels tried on validation data (10 is Table 1's)."""
+
+
+@dataclass(frozen=True)
+class EkfLstmPredictor:
+    """Rolling EKF–LSTM forecast: kinematic prior fused with LSTM pseudo-observations."""
+
+    network: NeuralPredictor
+    pseudo_noise: FloatArray
+    """R_k diagonals, shape (H, 3), m²: the LSTM's validation residual variance per step."""
+    ekf: EkfSettings = field(default_factory=EkfSettings)
+    step_rmse: FloatArray | None = None
+    """Validation RMSE(t) of the fused forecast; ``None`` uses the fused covariance."""
+    name: str = "ekf-lstm"
+
+    @property
+    def history(self) -> int:
+        return self.network.history
+
+    @property
+    def horizon(self) -> int:
+        return self.network.horizon
+
+    @property
+    def step_s(self) -> float:
+        return self.network.step_s
+
+    def forecast(self, history: FloatArray) -> Forecast:
+        windows = check_history(history, self.history, self.name)
+        f = ca_transition(self.step_s)
+        q = self.ekf.q()
+        x, p = filter_history(windows, f, self.ekf)
+        observations = self.network.predict_positions(windows)
+        means = np.empty((len(windows), self.horizon, 3))
+        covariances = np.empty((self.horizon, 3, 3))
+        for k in range(self.horizon):
+            x, p = kf_predict(x, p, f, q)
+            x, p = kf_update(x, p, observations[:, k], MEASUREMENT, np.diag(self.pseudo_noise[k]))
+            means[:, k], covariances[k] = x[:, :3], p[:3, :3]
+        n = len(windows)
+        if self.step_rmse is not None:
+            rmse = np.broadcast_to(self.step_rmse, (n, self.horizon)).copy()
+        else:
+            rmse = np.broadcast_to(
+                np.sqrt(np.trace(covariances, axis1=1, axis2=2) / 3), (n, self.horizon)
+            ).copy()
+        return Forecast(
+            mean=means,
+            rmse=rmse,
+            covariance=np.broadcast_to(covariances, (n, *covariances.shape)).copy(),
+        )
+
+
+def fit_fusion(
+    network: NeuralPredictor,
+    val_history: FloatArray,
+    val_future: FloatArray,
+    base: EkfSettings | None = None,
+    grid: tuple[float, ...] = Q_GRID,
+) -> tuple[EkfLstmPredictor, dict[float, float]]:
+    """Fit R_k from the network's validation residuals and choose Q on validation ADE.
+
+    Returns the fused predictor (with its validation RMSE(t)) and the
+    validation ADE of every Q tried.
+    """
+    base = base or EkfSettings()
+    residual = network.predict_positions(val_history) - val_future
+    pseudo_noise = np.maximum(np.mean(residual**2, axis=0), 1e-4)  # (H, 3)
+    scores: dict[float, float] = {}
+    best: EkfLstmPredictor | None = None
+    for q in grid:
+        candidate = EkfLstmPredictor(network, pseudo_noise, replace(base, process_noise=q))
+        ade = error_metrics(candidate.forecast(val_history).mean, val_future).ade
+        scores[q] = ade
+        if best is None or ade < scores[best.ekf.process_noise]:
+            best = candidate
+    assert best is not None  # the grid is not empty
+    fused = best.forecast(val_history).mean
+    step_rmse = np.sqrt(np.mean((fused - val_future) ** 2, axis=(0, 2)))
+    return replace(best, step_rmse=step_rmse), scores
+
+
+@dataclass
+class EkfLstmTracker:
+    """Tracking filter for a batch of aircraft: LSTM prior, Kalman correction.
+
+    Call :meth:`step` with each new measurement batch (n, 3). Until L
+    filtered positions exist, the prior is the kinematic one (F x).
+    """
+
+    network: NeuralPredictor
+    measurement_noise_m: float
+    """Standard deviation of the measured positions, metres."""
+    ekf: EkfSettings = field(default_factory=EkfSettings)
+    dt_s: float = 1.0
+    state: FloatArray = field(default_factory=lambda: np.zeros((0, STATE_SIZE)))
+    covariance: FloatArray = field(default_factory=lambda: np.eye(STATE_SIZE))
+    _filtered: list[FloatArray] = field(default_factory=list)
+
+    def step(self, measurement: FloatArray) -> FloatArray:
+        """Fuse one measurement per aircraft; returns filtered positions (n, 3)."""
+        z = np.atleast_2d(np.asarray(measurement, dtype=float))
+        r = (self.measurement_noise_m**2 + 1e-6) * np.eye(3)
+        if self.state.shape[0] != z.shape[0]:
+            self.state = np.zeros((z.shape[0], STATE_SIZE))
+            self.state[:, :3] = z
+            self.covariance = self.ekf.p0()
+            self._filtered = [z.copy()]
+            return z.copy()
+        f = ca_transition(self.dt_s)
+        x, p = kf_predict(self.state, self.covariance, f, self.ekf.q())
+        if len(self._filtered) >= self.network.history:
+            window = np.stack(self._filtered[-self.network.history :], axis=1)
+            prior = self.network.predict_positions(window)[:, 0]
+            x[:, :3] = prior
+        x, p = kf_update(x, p, z, MEASUREMENT, r)
+        self.state, self.covariance = x, p
+        self._filtered.append(x[:, :3].copy())
+        del self._filtered[: -self.network.history]
+        return x[:, :3].copy()

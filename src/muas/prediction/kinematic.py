@@ -1,0 +1,118 @@
+"""Physical baselines: constant velocity (CV) and constant turn rate (CTR).
+
+Both are fitted to the whole history by least squares, so that measurement
+noise on one sample does not wreck the forecast (a two-point CV does: the
+trial in the predictor issue saw 334 m ADE with 10 m noise, against 233 m for
+a least-squares fit).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from muas.prediction.base import FloatArray, Forecast, check_history
+
+
+def _line_fit(length: int) -> tuple[FloatArray, FloatArray]:
+    """Least-squares line through ``length`` equally spaced samples.
+
+    Returns the pseudo-inverse (2, L) mapping samples to (intercept at the
+    last sample, slope per step), and the centred sample times (L,).
+    """
+    steps = np.arange(length, dtype=float) - (length - 1)  # last sample at 0
+    design = np.column_stack([np.ones(length), steps])
+    return np.linalg.pinv(design), steps
+
+
+def _fit_spread(residuals: FloatArray, steps: FloatArray, future: FloatArray) -> FloatArray:
+    """Prediction standard error of a line fit at ``future`` steps, per window: (n, H)."""
+    n_samples = steps.size
+    dof = max(n_samples - 2, 1)
+    sigma = np.sqrt(np.sum(residuals**2, axis=(1, 2)) / (3 * dof))  # per-axis noise level
+    centre = steps.mean()
+    leverage = 1.0 / n_samples + (future - centre) ** 2 / np.sum((steps - centre) ** 2)
+    result: FloatArray = sigma[:, None] * np.sqrt(leverage)[None, :]
+    return result
+
+
+@dataclass(frozen=True)
+class ConstantVelocity:
+    """Straight-line forecast from a least-squares velocity fit over the history.
+
+    Exact on straight, constant-speed flight. Its model-based uncertainty is
+    the line fit's prediction error, which ignores maneuvers: calibrate it on
+    validation data (:class:`muas.prediction.calibration.Calibrated`) before
+    it feeds a risk estimate.
+    """
+
+    history: int = 10
+    horizon: int = 20
+    step_s: float = 1.0
+    name: str = "cv"
+
+    def forecast(self, history: FloatArray) -> Forecast:
+        windows = check_history(history, self.history, self.name)
+        pinv, steps = _line_fit(self.history)
+        coefficients = np.einsum("kl,nld->nkd", pinv, windows)  # (n, 2, 3)
+        future = np.arange(1, self.horizon + 1, dtype=float)
+        mean = coefficients[:, None, 0] + future[None, :, None] * coefficients[:, None, 1]
+        fitted = coefficients[:, None, 0] + steps[None, :, None] * coefficients[:, None, 1]
+        rmse = _fit_spread(windows - fitted, steps, future)
+        return Forecast(mean=mean, rmse=rmse)
+
+
+@dataclass(frozen=True)
+class ConstantTurnRate:
+    """Steady horizontal turn at constant speed, with constant climb rate.
+
+    The horizontal model works on chords (the displacements between
+    consecutive samples): on a circle sampled at a fixed step every chord has
+    the same length and turns by the same angle, so fitting the chord
+    headings with a line (turn rate per step) and averaging chord lengths
+    (speed) makes the forecast exact on a steady turn and on a straight line.
+    The fitted path is anchored where it best matches the whole history
+    (least-squares offset), not at the last, noisiest, sample. The vertical is
+    a least-squares line, as in :class:`ConstantVelocity`.
+    """
+
+    history: int = 10
+    horizon: int = 20
+    step_s: float = 1.0
+    name: str = "ctr"
+
+    def forecast(self, history: FloatArray) -> Forecast:
+        windows = check_history(history, self.history, self.name)
+        n, length = windows.shape[:2]
+        chords = np.diff(windows[:, :, :2], axis=1)  # (n, L-1, 2)
+        heading = np.unwrap(np.arctan2(chords[..., 0], chords[..., 1]), axis=1)
+        pinv, chord_steps = _line_fit(length - 1)
+        heading_fit = pinv @ heading.T  # (2, n): heading of the last chord, turn per step
+        last_heading, turn = heading_fit[0], heading_fit[1]
+        chord_length = np.linalg.norm(chords, axis=-1).mean(axis=1)
+        # Anchor: rebuild the history backwards from the last sample along the
+        # fitted chords, and shift by the mean misfit.
+        back = last_heading[:, None] + chord_steps[None, :] * turn[:, None]
+        back_chords = chord_length[:, None, None] * np.stack([np.sin(back), np.cos(back)], -1)
+        rebuilt = windows[:, -1:, :2] - np.concatenate(
+            [np.cumsum(back_chords[:, ::-1], axis=1)[:, ::-1], np.zeros((n, 1, 2))], axis=1
+        )
+        anchor = windows[:, -1, :2] + (windows[:, :, :2] - rebuilt).mean(axis=1)
+        ahead = last_heading[:, None] + np.arange(1, self.horizon + 1)[None, :] * turn[:, None]
+        ahead_chords = chord_length[:, None, None] * np.stack([np.sin(ahead), np.cos(ahead)], -1)
+        horizontal = anchor[:, None, :] + np.cumsum(ahead_chords, axis=1)
+        pinv_z, steps = _line_fit(length)
+        z_fit = pinv_z @ windows[:, :, 2].T  # (2, n)
+        future = np.arange(1, self.horizon + 1, dtype=float)
+        vertical = z_fit[0][:, None] + future[None, :] * z_fit[1][:, None]
+        mean = np.concatenate([horizontal, vertical[..., None]], axis=-1)
+        fitted = np.concatenate(
+            [
+                rebuilt + (anchor - windows[:, -1, :2])[:, None, :],
+                (z_fit[0][:, None] + steps[None, :] * z_fit[1][:, None])[..., None],
+            ],
+            axis=-1,
+        )
+        rmse = _fit_spread(windows - fitted, steps, future)
+        return Forecast(mean=mean, rmse=rmse)

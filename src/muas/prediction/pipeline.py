@@ -1,0 +1,209 @@
+"""Train every predictor on one dataset: ``muas train``.
+
+Steps: split by trajectory (70/15/15, stratified by maneuver, seeded); cut
+windows at the predictor step (training windows augmented with shifted
+resampling phases when the data are finer); train the CNN and the LSTM with
+the preset's representation and output mode; fit the EKF–LSTM fusion (R_k
+from LSTM validation residuals, Q on validation ADE); calibrate the RMSE(t) of
+the physical baselines on validation windows.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+from muas.data.table import TrajectoryTable
+from muas.data.windows import Split, Windows, make_windows, split_by_trajectory
+from muas.errors import MuasInputError
+from muas.prediction.base import Predictor
+from muas.prediction.calibration import calibrate
+from muas.prediction.ekf import KalmanPredictor
+from muas.prediction.fusion import EkfLstmPredictor, fit_fusion
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.neural import NetworkSettings, NeuralPredictor, OutputMode
+from muas.prediction.representation import RepresentationName
+from muas.prediction.training import EpochCallback, TrainLog, TrainSettings, train_network
+
+log = logging.getLogger("muas")
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named network configuration."""
+
+    representation: RepresentationName
+    output: OutputMode
+    lstm_hidden: int
+    lstm_layers: int
+    cnn_hidden: int
+    cnn_layers: int
+    learning_rate: float
+    max_epochs: int
+    phases: int
+    """Resampling phases for training windows (1: none)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+PRESETS: dict[str, Preset] = {
+    # Chosen by measurement (see docs/prediction.md): track-aligned input and
+    # direct multi-step output, small enough to train in minutes on 2 cores.
+    "default": Preset("track", "direct", 64, 2, 32, 2, 1e-3, 60, 5),
+    # The paper's Table 1 / §2.1.3: absolute Min-Max input, one-step rollout,
+    # 2 x 1000 LSTM, Adam 1e-4, 100 epochs. Meant for a GPU.
+    "paper": Preset("absolute", "one-step", 1000, 2, 128, 2, 1e-4, 100, 1),
+}
+
+
+@dataclass(frozen=True)
+class TrainingPlan:
+    """What ``muas train`` does."""
+
+    preset: str = "default"
+    epochs: int | None = None
+    """Override the preset's maximum epochs."""
+    seed: int = 0
+    history: int = 10
+    horizon: int = 20
+    step_s: float = 1.0
+    networks: tuple[str, ...] = ("cnn", "lstm")
+    patience: int = 15
+
+    def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise MuasInputError(
+                f"unknown preset {self.preset!r} (choose from {', '.join(PRESETS)})"
+            )
+        unknown = set(self.networks) - {"cnn", "lstm"}
+        if unknown:
+            raise MuasInputError(f"unknown network {sorted(unknown)[0]!r} (cnn, lstm)")
+        if self.epochs is not None and self.epochs < 1:
+            raise MuasInputError(f"--epochs must be >= 1, got {self.epochs}")
+
+
+@dataclass
+class ModelBundle:
+    """Every trained predictor of one model directory, with how it was made."""
+
+    predictors: dict[str, Predictor]
+    split: Split
+    step_s: float
+    history: int
+    horizon: int
+    preset: str
+    train_settings: dict[str, TrainSettings] = field(default_factory=dict)
+    logs: dict[str, TrainLog] = field(default_factory=dict)
+    fusion_scores: dict[float, float] = field(default_factory=dict)
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+def train_settings(plan: TrainingPlan, architecture: str) -> TrainSettings:
+    preset = PRESETS[plan.preset]
+    hidden, layers = (
+        (preset.lstm_hidden, preset.lstm_layers)
+        if architecture == "lstm"
+        else (preset.cnn_hidden, preset.cnn_layers)
+    )
+    network = NetworkSettings(
+        architecture=architecture,  # type: ignore[arg-type]
+        hidden=hidden,
+        layers=layers,
+        output=preset.output,
+        history=plan.history,
+        horizon=plan.horizon,
+    )
+    return TrainSettings(
+        network=network,
+        representation=preset.representation,
+        learning_rate=preset.learning_rate,
+        max_epochs=plan.epochs or preset.max_epochs,
+        patience=plan.patience,
+        seed=plan.seed,
+    )
+
+
+def split_windows(
+    table: TrajectoryTable, split: Split, plan: TrainingPlan, phases: int
+) -> dict[str, Windows]:
+    """Windows of each split part (only training windows get the extra phases)."""
+    return {
+        part: make_windows(
+            table,
+            plan.history,
+            plan.horizon,
+            plan.step_s,
+            ids=split.part(part),
+            phases=phases if part == "train" else 1,
+        )
+        for part in ("train", "val", "test")
+    }
+
+
+def train_models(
+    table: TrajectoryTable,
+    plan: TrainingPlan,
+    on_epoch: Callable[[str], EpochCallback] | None = None,
+) -> ModelBundle:
+    """Train and calibrate every predictor of Table 2 on ``table``.
+
+    Args:
+        on_epoch: given a network name, returns its per-epoch callback (progress).
+    """
+    split = split_by_trajectory(table, seed=plan.seed)
+    if not split.val or not split.test:
+        raise MuasInputError(
+            "the data are too small to split by trajectory: at least 3 trajectories per "
+            "maneuver class are needed"
+        )
+    windows = split_windows(table, split, plan, PRESETS[plan.preset].phases)
+    train, val = windows["train"], windows["val"]
+    log.info(
+        "windows: %d train, %d validation, %d test", len(train), len(val), len(windows["test"])
+    )
+    predictors: dict[str, Predictor] = {}
+    for baseline in (
+        ConstantVelocity(plan.history, plan.horizon, plan.step_s),
+        ConstantTurnRate(plan.history, plan.horizon, plan.step_s),
+        KalmanPredictor(plan.history, plan.horizon, plan.step_s),
+    ):
+        predictors[baseline.name] = calibrate(baseline, val.history, val.future)
+    bundle = ModelBundle(
+        predictors=predictors,
+        split=split,
+        step_s=plan.step_s,
+        history=plan.history,
+        horizon=plan.horizon,
+        preset=plan.preset,
+        data={"trajectories": table.n_trajectories, "rows": len(table)},
+    )
+    for name in plan.networks:
+        settings = train_settings(plan, name)
+        callback = on_epoch(name) if on_epoch is not None else None
+        network, train_log = train_network(train, val, settings, name, callback)
+        predictors[name] = network
+        bundle.train_settings[name] = settings
+        bundle.logs[name] = train_log
+        log.info(
+            "%s: best validation loss %.4g at epoch %d of %d (%.0f s)",
+            name,
+            min(train_log.val_loss),
+            train_log.best_epoch,
+            len(train_log.val_loss),
+            train_log.wall_s,
+        )
+    lstm = predictors.get("lstm")
+    if isinstance(lstm, NeuralPredictor):
+        fused, scores = fit_fusion(lstm, val.history, val.future)
+        predictors["ekf-lstm"] = fused
+        bundle.fusion_scores = scores
+        log.info("ekf-lstm: chose Q = %g·I on validation ADE", fused.ekf.process_noise)
+    return bundle
+
+
+def with_fusion(bundle: ModelBundle, fused: EkfLstmPredictor) -> ModelBundle:
+    """A copy of ``bundle`` with another fusion (for experiments)."""
+    return replace(bundle, predictors={**bundle.predictors, "ekf-lstm": fused})

@@ -1,0 +1,181 @@
+"""Model directories: everything ``evaluate``, ``risk`` and ``simulate`` load.
+
+Layout::
+
+    MODEL_DIR/
+      config.json     format version, muas / torch versions, step, L, H, preset,
+                      network settings, representations, calibration RMSE(t),
+                      fusion R_k and Q, training logs
+      split.json      trajectory ids of train / val / test
+      lstm.pt, cnn.pt state_dicts, loaded with ``weights_only=True``
+
+A directory written by another format version, or missing a file, is refused
+with one clear error.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from muas import __version__
+from muas.data.io import atomic_directory
+from muas.data.windows import Split
+from muas.errors import MuasInputError
+from muas.prediction.base import Predictor
+from muas.prediction.calibration import Calibrated
+from muas.prediction.ekf import EkfSettings, KalmanPredictor
+from muas.prediction.fusion import EkfLstmPredictor
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.neural import NetworkSettings, NeuralPredictor, SequenceNet
+from muas.prediction.pipeline import ModelBundle
+from muas.prediction.representation import representation_from_dict
+from muas.prediction.training import TrainLog, TrainSettings
+
+FORMAT_VERSION = 1
+
+
+class ModelDirError(MuasInputError):
+    """A model directory that is missing, incomplete or incompatible."""
+
+
+def _rmse(predictor: Predictor) -> list[float]:
+    if isinstance(predictor, Calibrated | NeuralPredictor):
+        return [float(v) for v in predictor.step_rmse]
+    if isinstance(predictor, EkfLstmPredictor) and predictor.step_rmse is not None:
+        return [float(v) for v in predictor.step_rmse]
+    raise TypeError(f"{predictor.name} has no stored RMSE(t)")
+
+
+def save_bundle(bundle: ModelBundle, directory: str | Path) -> Path:
+    """Write ``bundle`` to ``directory`` (replaced whole, atomically)."""
+    directory = Path(directory)
+    networks: dict[str, Any] = {}
+    for name in ("cnn", "lstm"):
+        predictor = bundle.predictors.get(name)
+        if isinstance(predictor, NeuralPredictor):
+            networks[name] = {
+                "network": predictor.settings.to_dict(),
+                "representation": predictor.representation.to_dict(),
+                "input_length": _input_length(predictor),
+                "train": bundle.train_settings[name].to_dict()
+                if name in bundle.train_settings
+                else None,
+            }
+    config: dict[str, Any] = {
+        "format_version": FORMAT_VERSION,
+        "muas_version": __version__,
+        "torch_version": torch.__version__,
+        "step_s": bundle.step_s,
+        "history": bundle.history,
+        "horizon": bundle.horizon,
+        "preset": bundle.preset,
+        "networks": networks,
+        "calibration": {name: _rmse(p) for name, p in bundle.predictors.items()},
+        "logs": {name: log.to_dict() for name, log in bundle.logs.items()},
+        "data": bundle.data,
+    }
+    fused = bundle.predictors.get("ekf-lstm")
+    if isinstance(fused, EkfLstmPredictor):
+        config["fusion"] = {
+            "process_noise": fused.ekf.process_noise,
+            "measurement_noise": fused.ekf.measurement_noise,
+            "pseudo_noise": fused.pseudo_noise.tolist(),
+            "validation_ade_by_q": {str(k): v for k, v in bundle.fusion_scores.items()},
+        }
+    with atomic_directory(directory, marker="config.json") as tmp:
+        (tmp / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+        (tmp / "split.json").write_text(json.dumps(bundle.split.to_dict()) + "\n")
+        for name in networks:
+            predictor = bundle.predictors[name]
+            assert isinstance(predictor, NeuralPredictor)
+            torch.save(predictor.net.state_dict(), tmp / f"{name}.pt")
+    return directory
+
+
+def _input_length(predictor: NeuralPredictor) -> int:
+    probe = np.zeros((1, predictor.history, 3))
+    return int(predictor.representation.inputs(probe).shape[1])
+
+
+def load_bundle(directory: str | Path) -> ModelBundle:
+    """Read a model directory written by :func:`save_bundle`.
+
+    Raises:
+        ModelDirError: missing directory or file, or another format version.
+    """
+    directory = Path(directory)
+    config_path = directory / "config.json"
+    if not config_path.is_file():
+        raise ModelDirError(
+            f"{directory}: not a model directory (no config.json); run 'muas train'"
+        )
+    try:
+        config = json.loads(config_path.read_text())
+        split = Split.from_dict(json.loads((directory / "split.json").read_text()))
+    except (OSError, ValueError, KeyError) as exc:
+        raise ModelDirError(f"{directory}: unreadable model directory: {exc}") from exc
+    version = config.get("format_version")
+    if version != FORMAT_VERSION:
+        raise ModelDirError(
+            f"{directory}: model format {version!r} was written by muas "
+            f"{config.get('muas_version', '?')}; this muas {__version__} reads format "
+            f"{FORMAT_VERSION}: retrain with 'muas train'"
+        )
+    step, history, horizon = float(config["step_s"]), int(config["history"]), int(config["horizon"])
+    calibration = {k: np.asarray(v) for k, v in config["calibration"].items()}
+    predictors: dict[str, Predictor] = {}
+    for baseline in (
+        ConstantVelocity(history, horizon, step),
+        ConstantTurnRate(history, horizon, step),
+        KalmanPredictor(history, horizon, step),
+    ):
+        if baseline.name in calibration:
+            predictors[baseline.name] = Calibrated(baseline, calibration[baseline.name])
+    train_settings: dict[str, TrainSettings] = {}
+    for name, spec in config["networks"].items():
+        settings = NetworkSettings(**spec["network"])
+        net = SequenceNet(settings, int(spec["input_length"]))
+        weights = directory / f"{name}.pt"
+        if not weights.is_file():
+            raise ModelDirError(f"{directory}: {name}.pt is missing")
+        try:
+            net.load_state_dict(torch.load(weights, weights_only=True))
+        except (RuntimeError, OSError, ValueError) as exc:
+            raise ModelDirError(f"{directory}: {name}.pt does not fit its config: {exc}") from exc
+        net.eval()
+        predictors[name] = NeuralPredictor(
+            net=net,
+            representation=representation_from_dict(spec["representation"]),
+            step_s=step,
+            step_rmse=calibration[name],
+            name=name,
+        )
+    fusion = config.get("fusion")
+    lstm = predictors.get("lstm")
+    if fusion and isinstance(lstm, NeuralPredictor):
+        predictors["ekf-lstm"] = EkfLstmPredictor(
+            network=lstm,
+            pseudo_noise=np.asarray(fusion["pseudo_noise"]),
+            ekf=EkfSettings(
+                process_noise=float(fusion["process_noise"]),
+                measurement_noise=float(fusion["measurement_noise"]),
+            ),
+            step_rmse=calibration.get("ekf-lstm"),
+        )
+    logs = {name: TrainLog(**entry) for name, entry in config.get("logs", {}).items()}
+    return ModelBundle(
+        predictors=predictors,
+        split=split,
+        step_s=step,
+        history=history,
+        horizon=horizon,
+        preset=str(config.get("preset", "?")),
+        train_settings=train_settings,
+        logs=logs,
+        data=dict(config.get("data", {})),
+    )

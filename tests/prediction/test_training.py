@@ -1,0 +1,100 @@
+"""Training, representations, fusion and model directories."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from muas.data.table import TrajectoryTable
+from muas.data.windows import make_windows
+from muas.prediction.neural import NetworkSettings, NeuralPredictor, SequenceNet
+from muas.prediction.pipeline import ModelBundle
+from muas.prediction.representation import TrackAligned, rotate
+from muas.prediction.store import ModelDirError, load_bundle
+
+
+def test_a_short_training_run_lowers_validation_loss(small_bundle: ModelBundle) -> None:
+    for name in ("cnn", "lstm"):
+        losses = small_bundle.logs[name].val_loss
+        assert len(losses) == 3
+        assert min(losses[1:]) < losses[0]
+
+
+def test_split_has_no_shared_trajectory(small_bundle: ModelBundle) -> None:
+    split = small_bundle.split
+    assert not set(split.train) & (set(split.val) | set(split.test))
+    assert not set(split.val) & set(split.test)
+
+
+def test_track_representation_is_translation_and_rotation_invariant() -> None:
+    # Holds for any weights, so an untrained network shows it.
+    settings = NetworkSettings(architecture="lstm", hidden=16, layers=1, output="direct")
+    net = SequenceNet(settings, input_length=9)
+    predictor = NeuralPredictor(net, TrackAligned((40.0, 5.0, 2.0)), 1.0, np.ones(20), "lstm")
+    rng = np.random.default_rng(0)
+    history = np.cumsum(rng.normal(0, 30, (4, 10, 3)), axis=1)
+    angle = np.full(4, 0.7)
+    shift = np.array([1500.0, -800.0, 120.0])
+    moved = rotate(history, angle) + shift
+    expected = rotate(predictor.forecast(history).mean, angle) + shift
+    np.testing.assert_allclose(predictor.forecast(moved).mean, expected, atol=1e-3)
+
+
+def test_one_step_rollout_feeds_predictions_back() -> None:
+    settings = NetworkSettings(architecture="cnn", hidden=8, layers=1, output="one-step")
+    net = SequenceNet(settings, input_length=9)
+    predictor = NeuralPredictor(net, TrackAligned((40.0, 5.0, 2.0)), 1.0, np.ones(20), "cnn")
+    history = np.cumsum(np.ones((2, 10, 3)) * [40.0, 3.0, 0.5], axis=1)
+    forecast = predictor.forecast(history).mean
+    assert forecast.shape == (2, 20, 3)
+    # The second step is the one-step prediction from the window ending at the first.
+    window = np.concatenate([history[:, 1:], forecast[:, :1]], axis=1)
+    np.testing.assert_allclose(predictor.forecast(window).mean[:, 0], forecast[:, 1], atol=1e-6)
+
+
+def test_fusion_is_never_worse_than_the_lstm_on_validation(
+    small_bundle: ModelBundle, small_dataset: TrajectoryTable
+) -> None:
+    scores = small_bundle.fusion_scores
+    assert 10.0 in scores  # Table 1's Q is among the candidates
+    val = make_windows(small_dataset, ids=small_bundle.split.val)
+    lstm = small_bundle.predictors["lstm"].forecast(val.history).mean
+    fused = small_bundle.predictors["ekf-lstm"].forecast(val.history).mean
+    ade = lambda f: float(np.linalg.norm(f - val.future, axis=-1).mean())  # noqa: E731
+    assert ade(fused) <= ade(lstm) * 1.02
+    assert min(scores.values()) == pytest.approx(ade(fused), rel=1e-6)
+
+
+def test_save_and_load_give_identical_forecasts(
+    small_bundle: ModelBundle, saved_bundle: Path
+) -> None:
+    loaded = load_bundle(saved_bundle)
+    history = np.cumsum(np.ones((3, 10, 3)) * [35.0, 10.0, 0.5], axis=1)
+    assert sorted(loaded.predictors) == sorted(small_bundle.predictors)
+    for name, predictor in small_bundle.predictors.items():
+        before, after = predictor.forecast(history), loaded.predictors[name].forecast(history)
+        np.testing.assert_allclose(after.mean, before.mean, rtol=1e-6, err_msg=name)
+        np.testing.assert_allclose(after.rmse, before.rmse, rtol=1e-6, err_msg=name)
+    assert loaded.split == small_bundle.split
+
+
+def test_bad_model_directories(tmp_path: Path, saved_bundle: Path) -> None:
+    with pytest.raises(ModelDirError, match="not a model directory"):
+        load_bundle(tmp_path)
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for item in saved_bundle.iterdir():
+        (copy / item.name).write_bytes(item.read_bytes())
+    config = json.loads((copy / "config.json").read_text())
+    config["format_version"] = 99
+    (copy / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ModelDirError, match="model format 99"):
+        load_bundle(copy)
+    config["format_version"] = 1
+    (copy / "config.json").write_text(json.dumps(config))
+    (copy / "lstm.pt").unlink()
+    with pytest.raises(ModelDirError, match="lstm.pt is missing"):
+        load_bundle(copy)
