@@ -96,5 +96,5 @@ def test_bad_model_directories(tmp_path: Path, saved_bundle: Path) -> None:
     config["format_version"] = 1
     (copy / "config.json").write_text(json.dumps(config))
     (copy / "lstm.pt").unlink()
-    with pytest.raises(ModelDirError, match="lstm.pt is missing"):
+    with pytest.raises(ModelDirError, match=r"lstm\.pt is missing"):
         load_bundle(copy)

@@ -52,7 +52,7 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     # Chosen by measurement (see docs/prediction.md): track-aligned input and
     # direct multi-step output, small enough to train in minutes on 2 cores.
-    "default": Preset("track", "direct", 64, 2, 32, 2, 1e-3, 60, 5),
+    "default": Preset("track", "direct", 64, 2, 32, 2, 1e-3, 60, 3),
     # The paper's Table 1 / §2.1.3: absolute Min-Max input, one-step rollout,
     # 2 x 1000 LSTM, Adam 1e-4, 100 epochs. Meant for a GPU.
     "paper": Preset("absolute", "one-step", 1000, 2, 128, 2, 1e-4, 100, 1),
@@ -71,7 +71,7 @@ class TrainingPlan:
     horizon: int = 20
     step_s: float = 1.0
     networks: tuple[str, ...] = ("cnn", "lstm")
-    patience: int = 15
+    patience: int = 10
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:

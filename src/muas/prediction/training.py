@@ -32,6 +32,9 @@ class TrainSettings:
     max_epochs: int = 100
     patience: int = 15
     """Stop after this many epochs without a better validation loss (0: never)."""
+    mirror: bool = True
+    """With a track-aligned input, also train on every window mirrored about its track
+    (a left turn becomes a right turn): a physically valid maneuver for free."""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -90,6 +93,10 @@ def train_network(
         return _tensors(inputs, targets)
 
     x_train, y_train = prepare(train)
+    if settings.mirror and representation.name != "absolute":
+        flip = torch.tensor([1.0, -1.0, 1.0])
+        x_train = torch.cat([x_train, x_train * flip])
+        y_train = torch.cat([y_train, y_train * flip])
     x_val, y_val = prepare(val)
     net = SequenceNet(settings.network, input_length=x_train.shape[1])
     optimiser = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
