@@ -4,15 +4,26 @@ from __future__ import annotations
 
 import tempfile
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import torch
 
 from muas.benchmarking.harness import BenchCase, Operation
 from muas.data import TrajectoryTable, import_state_vectors, read_table, resample_table, write_table
 from muas.data.generate import GenerationSettings, generate_dataset
+from muas.data.windows import Windows
+from muas.prediction.base import Predictor
+from muas.prediction.ekf import KalmanPredictor
+from muas.prediction.fusion import EkfLstmPredictor
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.neural import NeuralPredictor, SequenceNet
+from muas.prediction.pipeline import TrainingPlan, train_settings
+from muas.prediction.representation import TrackAligned
+from muas.prediction.training import train_network
 
 
 def synthetic_state_vectors(n_rows: int, seed: int = 0) -> pd.DataFrame:
@@ -97,6 +108,71 @@ def _generate(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
     }
 
 
+def _predictors(quick: bool) -> dict[str, Predictor]:
+    """Every Table 2 predictor at the default preset's size (untrained weights: latency only)."""
+    settings = train_settings(TrainingPlan(), "lstm")
+    cnn_settings = train_settings(TrainingPlan(), "cnn")
+    representation = TrackAligned((40.0, 5.0, 2.0))
+    horizon = settings.network.horizon
+    lstm = NeuralPredictor(
+        SequenceNet(settings.network, 9), representation, 1.0, np.ones(horizon), "lstm"
+    )
+    cnn = NeuralPredictor(
+        SequenceNet(cnn_settings.network, 9), representation, 1.0, np.ones(horizon), "cnn"
+    )
+    return {
+        "cv": ConstantVelocity(),
+        "ctr": ConstantTurnRate(),
+        "ekf": KalmanPredictor(),
+        "cnn": cnn,
+        "lstm": lstm,
+        "ekf-lstm": EkfLstmPredictor(lstm, np.full((horizon, 3), 100.0)),
+    }
+
+
+def _forecast_case(model: str, n_aircraft: int) -> BenchCase:
+    def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+        predictor = _predictors(quick)[model]
+        rng = np.random.default_rng(0)
+        history = np.cumsum(rng.normal([40, 5, 0], [5, 5, 1], (n_aircraft, 10, 3)), axis=1)
+        return (lambda: predictor.forecast(history)), {
+            "aircraft": n_aircraft,
+            "history": 10,
+            "horizon": 20,
+            "preset": "default",
+            "torch_threads": torch.get_num_threads(),
+        }
+
+    return BenchCase(
+        f"prediction.{model}.forecast.{n_aircraft}", setup, repeats=50, quick_repeats=5
+    )
+
+
+def _train_epoch(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+    # One epoch of the default LSTM on as many windows as a 100-trajectory set
+    # gives (100 x 31 windows x 3 phases x 2 mirrored).
+    n_windows = 2_000 if quick else 18_600
+    rng = np.random.default_rng(0)
+    path = np.cumsum(rng.normal([40, 0, 0], [3, 3, 1], (n_windows, 30, 3)), axis=1)
+    windows = Windows(
+        path[:, :10],
+        path[:, 10:],
+        np.full(n_windows, "x", dtype=object),
+        np.full(n_windows, "level", dtype=object),
+        np.zeros(n_windows),
+        1.0,
+    )
+    settings = replace(train_settings(TrainingPlan(epochs=1), "lstm"), mirror=False, patience=0)
+    return (
+        lambda: train_network(windows, windows.select(np.arange(n_windows) < 500), settings, "lstm")
+    ), {
+        "windows": n_windows,
+        "architecture": "lstm",
+        "hidden": settings.network.hidden,
+        "batch_size": settings.batch_size,
+    }
+
+
 def all_cases() -> list[BenchCase]:
     """Every benchmark case muas has, in pipeline order."""
     return [
@@ -104,4 +180,12 @@ def all_cases() -> list[BenchCase]:
         BenchCase("data.adsb.import", _adsb_import, repeats=10),
         BenchCase("data.resample", _resample, repeats=10),
         BenchCase("data.generate", _generate, repeats=5, quick_repeats=1, warmup=1),
+        *[
+            _forecast_case(model, n)
+            for model in ("cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm")
+            for n in (1, 100)
+        ],
+        BenchCase(
+            "prediction.lstm.train_epoch", _train_epoch, repeats=3, quick_repeats=1, warmup=1
+        ),
     ]

@@ -75,6 +75,44 @@ class EkfSettings:
         return np.diag(np.asarray(self.initial_covariance, dtype=float))
 
 
+def filter_gains(
+    length: int, f: FloatArray, settings: EkfSettings
+) -> tuple[FloatArray, FloatArray]:
+    """Gains of the filter over ``length`` measurements, and the covariance after them.
+
+    The covariance recursion depends only on F, Q, R and P0, not on the data,
+    so it is run once and the gains are applied to every window (and cached by
+    the predictors).
+
+    Returns:
+        gains (length - 1, 9, 3) for measurements 2..length, and P (9, 9).
+    """
+    p = settings.p0()
+    q, r = settings.q(), settings.r()
+    gains = np.empty((max(length - 1, 0), STATE_SIZE, 3))
+    identity = np.eye(STATE_SIZE)
+    for k in range(length - 1):
+        p = f @ p @ f.T + q
+        gain = kf_gain(p, MEASUREMENT, r)
+        joseph = identity - gain @ MEASUREMENT
+        p = joseph @ p @ joseph.T + gain @ r @ gain.T
+        gains[k] = gain
+    return gains, p
+
+
+def apply_gains(windows: FloatArray, f: FloatArray, gains: FloatArray) -> FloatArray:
+    """Filtered states (n, 9) after the windows' measurements, with precomputed gains.
+
+    Initialised at the first measurement with zero velocity and acceleration.
+    """
+    x = np.zeros((windows.shape[0], STATE_SIZE))
+    x[:, :3] = windows[:, 0]
+    for k in range(gains.shape[0]):
+        x = x @ f.T
+        x = x + (windows[:, k + 1] - x[:, :3]) @ gains[k].T
+    return x
+
+
 def filter_history(
     windows: FloatArray, f: FloatArray, settings: EkfSettings
 ) -> tuple[FloatArray, FloatArray]:
@@ -83,15 +121,8 @@ def filter_history(
     Initialised at the first measurement with zero velocity and acceleration
     and covariance P0, then updated with every later measurement.
     """
-    n = windows.shape[0]
-    x = np.zeros((n, STATE_SIZE))
-    x[:, :3] = windows[:, 0]
-    p = settings.p0()
-    q, r = settings.q(), settings.r()
-    for k in range(1, windows.shape[1]):
-        x, p = kf_predict(x, p, f, q)
-        x, p = kf_update(x, p, windows[:, k], MEASUREMENT, r)
-    return x, p
+    gains, p = filter_gains(windows.shape[1], f, settings)
+    return apply_gains(windows, f, gains), p
 
 
 def propagate(
@@ -120,13 +151,34 @@ class KalmanPredictor:
     step_s: float = 1.0
     settings: EkfSettings = field(default_factory=EkfSettings)
     name: str = "ekf"
+    _f: FloatArray = field(init=False, repr=False, compare=False)
+    _gains: FloatArray = field(init=False, repr=False, compare=False)
+    _covariances: FloatArray = field(init=False, repr=False, compare=False)
+    _powers: FloatArray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # Data-independent parts, computed once: filter gains and forecast covariances.
+        f = ca_transition(self.step_s)
+        gains, p = filter_gains(self.history, f, self.settings)
+        covariances = np.empty((self.horizon, STATE_SIZE, STATE_SIZE))
+        q = self.settings.q()
+        for k in range(self.horizon):
+            p = f @ p @ f.T + q
+            covariances[k] = p
+        object.__setattr__(self, "_f", f)
+        object.__setattr__(self, "_gains", gains)
+        object.__setattr__(self, "_covariances", covariances)
+        object.__setattr__(
+            self,
+            "_powers",
+            np.stack([np.linalg.matrix_power(f, k + 1) for k in range(self.horizon)]),
+        )
 
     def forecast(self, history: FloatArray) -> Forecast:
         windows = check_history(history, self.history, self.name)
-        f = ca_transition(self.step_s)
-        x, p = filter_history(windows, f, self.settings)
-        states, covariances = propagate(x, p, f, self.settings.q(), self.horizon)
-        position_cov = covariances[:, :3, :3]
+        x = apply_gains(windows, self._f, self._gains)
+        states = np.einsum("kij,nj->nki", self._powers, x)
+        position_cov = self._covariances[:, :3, :3]
         rmse = np.sqrt(np.trace(position_cov, axis1=1, axis2=2) / 3.0)
         n = windows.shape[0]
         return Forecast(

@@ -33,8 +33,10 @@ from muas.prediction.ekf import (
     MEASUREMENT,
     STATE_SIZE,
     EkfSettings,
+    apply_gains,
     ca_transition,
-    filter_history,
+    filter_gains,
+    kf_gain,
     kf_predict,
     kf_update,
 )
@@ -55,6 +57,10 @@ class EkfLstmPredictor:
     step_rmse: FloatArray | None = None
     """Validation RMSE(t) of the fused forecast; ``None`` uses the fused covariance."""
     name: str = "ekf-lstm"
+    _f: FloatArray = field(init=False, repr=False, compare=False)
+    _history_gains: FloatArray = field(init=False, repr=False, compare=False)
+    _gains: FloatArray = field(init=False, repr=False, compare=False)
+    _covariances: FloatArray = field(init=False, repr=False, compare=False)
 
     @property
     def history(self) -> int:
@@ -68,18 +74,35 @@ class EkfLstmPredictor:
     def step_s(self) -> float:
         return self.network.step_s
 
-    def forecast(self, history: FloatArray) -> Forecast:
-        windows = check_history(history, self.history, self.name)
+    def __post_init__(self) -> None:
+        # The covariance recursion does not depend on the data: run it once.
         f = ca_transition(self.step_s)
         q = self.ekf.q()
-        x, p = filter_history(windows, f, self.ekf)
-        observations = self.network.predict_positions(windows)
-        means = np.empty((len(windows), self.horizon, 3))
+        history_gains, p = filter_gains(self.history, f, self.ekf)
+        x_dummy = np.zeros((1, STATE_SIZE))
+        gains = np.empty((self.horizon, STATE_SIZE, 3))
         covariances = np.empty((self.horizon, 3, 3))
         for k in range(self.horizon):
-            x, p = kf_predict(x, p, f, q)
-            x, p = kf_update(x, p, observations[:, k], MEASUREMENT, np.diag(self.pseudo_noise[k]))
-            means[:, k], covariances[k] = x[:, :3], p[:3, :3]
+            _, p = kf_predict(x_dummy, p, f, q)
+            r = np.diag(self.pseudo_noise[k])
+            gains[k] = kf_gain(p, MEASUREMENT, r)
+            _, p = kf_update(x_dummy, p, np.zeros((1, 3)), MEASUREMENT, r)
+            covariances[k] = p[:3, :3]
+        object.__setattr__(self, "_f", f)
+        object.__setattr__(self, "_history_gains", history_gains)
+        object.__setattr__(self, "_gains", gains)
+        object.__setattr__(self, "_covariances", covariances)
+
+    def forecast(self, history: FloatArray) -> Forecast:
+        windows = check_history(history, self.history, self.name)
+        f, gains, covariances = self._f, self._gains, self._covariances
+        x = apply_gains(windows, f, self._history_gains)
+        observations = self.network.predict_positions(windows)
+        means = np.empty((len(windows), self.horizon, 3))
+        for k in range(self.horizon):
+            x = x @ f.T
+            x = x + (observations[:, k] - x[:, :3]) @ gains[k].T
+            means[:, k] = x[:, :3]
         n = len(windows)
         if self.step_rmse is not None:
             rmse = np.broadcast_to(self.step_rmse, (n, self.horizon)).copy()

@@ -1,0 +1,92 @@
+"""Compiled inner loop of the TDC estimate (numba).
+
+Per trial it places one point per level in each cone from the pre-drawn
+uniform numbers and checks the candidate level pairs, stopping at the first
+pair closer than D_s. Nothing of size trials × N² is ever materialised, which
+is what makes the any-pair rule affordable. Random numbers come from the
+caller's numpy Generator, so results are tied to its seed. Compiles on first
+use (cached on disk), not at import.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+
+@numba.njit(cache=True, nogil=True)
+def _place(
+    vertex: NDArray[np.float64],
+    axis: NDArray[np.float64],
+    length: float,
+    radius: NDArray[np.float64],
+    basis: NDArray[np.float64],
+    xi: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    levels = radius.shape[0]
+    for i in range(levels):
+        along = length * (i + 1) / levels
+        rho = radius[i] * math.sqrt(xi[i, 0])
+        phi = 2.0 * math.pi * xi[i, 1]
+        u = rho * math.cos(phi)
+        v = rho * math.sin(phi)
+        for k in range(3):
+            out[i, k] = vertex[k] + along * axis[k] + u * basis[0, k] + v * basis[1, k]
+
+
+@numba.njit(cache=True, nogil=True)
+def cone_conflicts(
+    vertex_a: NDArray[np.float64],
+    axis_a: NDArray[np.float64],
+    length_a: NDArray[np.float64],
+    radius_a: NDArray[np.float64],
+    basis_a: NDArray[np.float64],
+    xi_a: NDArray[np.float64],
+    vertex_b: NDArray[np.float64],
+    axis_b: NDArray[np.float64],
+    length_b: NDArray[np.float64],
+    radius_b: NDArray[np.float64],
+    basis_b: NDArray[np.float64],
+    xi_b: NDArray[np.float64],
+    candidates: NDArray[np.bool_],
+    limit_sq: float,
+) -> NDArray[np.bool_]:  # pragma: no cover - compiled
+    """Conflict flags (B, T) of B cone pairs over T trials.
+
+    Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels);
+    ``xi_*`` (B, T, N, 2) uniform draws; ``candidates`` (B, N, N) level pairs
+    to compare; ``limit_sq`` = D_s².
+    """
+    n_batch, n_trials, n_levels, _ = xi_a.shape
+    out = np.zeros((n_batch, n_trials), dtype=np.bool_)
+    pairs_i = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
+    pairs_j = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
+    counts = np.zeros(n_batch, dtype=np.int64)
+    points_a = np.empty((n_levels, 3))
+    points_b = np.empty((n_levels, 3))
+    for b in range(n_batch):
+        for i in range(n_levels):
+            for j in range(n_levels):
+                if candidates[b, i, j]:
+                    pairs_i[b, counts[b]] = i
+                    pairs_j[b, counts[b]] = j
+                    counts[b] += 1
+    for flat in range(n_batch * n_trials):
+        b = flat // n_trials
+        t = flat % n_trials
+        _place(vertex_a[b], axis_a[b], length_a[b], radius_a[b], basis_a[b], xi_a[b, t], points_a)
+        _place(vertex_b[b], axis_b[b], length_b[b], radius_b[b], basis_b[b], xi_b[b, t], points_b)
+        for m in range(counts[b]):
+            i = pairs_i[b, m]
+            j = pairs_j[b, m]
+            dx = points_a[i, 0] - points_b[j, 0]
+            dy = points_a[i, 1] - points_b[j, 1]
+            dz = points_a[i, 2] - points_b[j, 2]
+            if dx * dx + dy * dy + dz * dz < limit_sq:
+                out[b, t] = True
+                break
+    return out

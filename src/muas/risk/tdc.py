@@ -1,0 +1,345 @@
+"""Trajectory dispersion cones (TDC) and their Monte Carlo collision probability (paper §2.2).
+
+A cone per aircraft: vertex at the (predicted) start position, axis toward
+the predicted position ``cone_steps`` ahead, length L = |d|, radius
+r(t) = ``radius_scale`` · RMSE(t) of the predictor. Axially stratified
+sampling: N levels t_i = i·L/N, one point per level drawn uniformly in the
+disk of radius r(t_i) (ρ = r·√ξ1, the square root makes it uniform; the
+paper's typesetting drops it).
+
+Two conflict rules:
+
+- ``any-pair`` (the paper): a trial is a conflict when *any* pair of points,
+  one per cone, is closer than D_s. With N points per cone it compares N²
+  pairs across different times, so the estimate grows with N.
+- ``time-aligned``: points at the same level (the same future time) are
+  compared, N pairs; it estimates the probability that the aircraft are
+  within D_s of each other *at the same time*, the event that matters.
+
+P_c = conflicts / trials, with standard error √(p(1−p)/n). The joint risk
+over the next k steps combines the cones starting at the predicted positions
+0..k−1 steps ahead: P_total = 1 − Π(1 − P_c). Everything is vectorised over
+pairs, start steps, trials and points.
+
+The default radius scale, 2, gives the disk the per-axis variance of a
+Gaussian of standard deviation RMSE(t) (a uniform disk of radius r has
+in-plane variance r²/4 per axis).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from muas.errors import MuasInputError
+from muas.risk.kernels import cone_conflicts
+
+FloatArray = NDArray[np.float64]
+Rule = Literal["any-pair", "time-aligned"]
+
+
+@dataclass(frozen=True)
+class TdcSettings:
+    """Settings of the TDC estimator (paper values by default)."""
+
+    trials: int = 1000
+    """Monte Carlo trials per probability (paper: 1000)."""
+    levels: int = 20
+    """N: sampled points per cone, one per axial level."""
+    cone_steps: int = 10
+    """Tc: cone length in predictor steps."""
+    joint_steps: int = 10
+    """k: cones starting 0..k−1 steps ahead are combined into P_total."""
+    separation_m: float = 40.0
+    """D_s: points closer than this are a conflict (paper: 40 m)."""
+    alert_threshold: float = 0.1
+    """Alert when P_total exceeds this (paper: 0.1)."""
+    radius_scale: float = 2.0
+    """r(t) = radius_scale · RMSE(t)."""
+    rule: Rule = "any-pair"
+    """Conflict rule: ``any-pair`` (the paper) or ``time-aligned``."""
+
+    def __post_init__(self) -> None:
+        for name in ("trials", "levels", "cone_steps", "joint_steps"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise MuasInputError(f"TDC {name} must be an integer >= 1, got {value!r}")
+        if not (self.separation_m > 0 and math.isfinite(self.separation_m)):
+            raise MuasInputError(f"separation must be a positive distance, got {self.separation_m}")
+        if not 0 <= self.alert_threshold <= 1:
+            raise MuasInputError(f"alert threshold must be in [0, 1], got {self.alert_threshold}")
+        if not self.radius_scale >= 0:
+            raise MuasInputError(f"radius scale must be >= 0, got {self.radius_scale}")
+        if self.rule not in ("any-pair", "time-aligned"):
+            raise MuasInputError(f"unknown TDC rule {self.rule!r} (any-pair, time-aligned)")
+
+    @property
+    def steps_needed(self) -> int:
+        """Forecast steps the joint estimate needs: k − 1 + Tc."""
+        return self.joint_steps - 1 + self.cone_steps
+
+
+@dataclass(frozen=True)
+class Cones:
+    """A batch of cones; leading shape (...,) is any batch shape."""
+
+    vertex: FloatArray
+    """(..., 3) metres."""
+    axis: FloatArray
+    """(..., 3) unit vectors (x if the cone has no length)."""
+    length: FloatArray
+    """(...,) metres."""
+    radius: FloatArray
+    """(..., N) radius at each level t_i = i·L/N, metres."""
+    basis: FloatArray
+    """(..., 2, 3): two unit vectors orthogonal to the axis and to each other."""
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    # np.cross costs more in argument handling than in arithmetic at these sizes.
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def _orthonormal_basis(axis: FloatArray) -> FloatArray:
+    # First vector horizontal (axis × up); a vertical axis has none, so take axis × east.
+    horizontal = np.stack([axis[..., 1], -axis[..., 0], np.zeros_like(axis[..., 0])], axis=-1)
+    norm = np.sqrt(horizontal[..., 0] ** 2 + horizontal[..., 1] ** 2)[..., None]
+    east_normal = np.stack([np.zeros_like(axis[..., 0]), axis[..., 2], -axis[..., 1]], axis=-1)
+    first = np.where(norm > 1e-9, horizontal, east_normal)
+    first = first / np.sqrt(np.sum(first**2, axis=-1, keepdims=True))
+    return np.stack([first, _cross(axis, first)], axis=-2)
+
+
+def check_path(path: FloatArray, rmse: FloatArray, name: str) -> tuple[FloatArray, FloatArray]:
+    """Validate a forecast path (..., S, 3) and its RMSE (..., S); one clear error otherwise."""
+    path = np.asarray(path, dtype=float)
+    rmse = np.asarray(rmse, dtype=float)
+    if path.ndim < 2 or path.shape[-1] != 3 or path.shape[-2] < 2:
+        raise MuasInputError(
+            f"{name}: forecast path must have shape (..., steps >= 2, 3), got {path.shape}"
+        )
+    if rmse.shape != path.shape[:-1]:
+        raise MuasInputError(
+            f"{name}: RMSE shape {rmse.shape} does not match the path {path.shape[:-1]}"
+        )
+    if not np.isfinite(path).all():
+        raise MuasInputError(f"{name}: forecast holds NaN or infinite positions")
+    if not np.isfinite(rmse).all() or (rmse < 0).any():
+        raise MuasInputError(f"{name}: RMSE must be finite and >= 0 (a radius cannot be negative)")
+    return path, rmse
+
+
+def build_cones(
+    path: FloatArray, rmse: FloatArray, start: NDArray[np.int_] | int, settings: TdcSettings
+) -> Cones:
+    """Cones from forecast paths.
+
+    Args:
+        path: (..., S, 3): position now (index 0) and at each forecast step.
+        rmse: (..., S): per-axis RMSE at each index (0 now).
+        start: start index of each cone (the vertex), scalar or (...,).
+        settings: Tc, N and the radius scale.
+
+    Returns:
+        Cones with vertex ``path[start]`` and axis toward ``path[start + Tc]``.
+    """
+    steps = path.shape[-2]
+    start = np.broadcast_to(np.asarray(start, dtype=int), path.shape[:-2])
+    end = start + settings.cone_steps
+    if (end > steps - 1).any():
+        raise MuasInputError(
+            f"the forecast has {steps - 1} steps; a cone of {settings.cone_steps} steps "
+            f"starting {int(start.max())} ahead needs {int(end.max())}"
+        )
+    vertex = np.take_along_axis(path, start[..., None, None], axis=-2)[..., 0, :]
+    tip = np.take_along_axis(path, end[..., None, None], axis=-2)[..., 0, :]
+    d = tip - vertex
+    length = np.linalg.norm(d, axis=-1)
+    axis = np.where(length[..., None] > 1e-9, d / np.maximum(length, 1e-12)[..., None], [1.0, 0, 0])
+    fractions = np.arange(1, settings.levels + 1) / settings.levels  # t_i / L
+    at = start[..., None] + fractions * settings.cone_steps  # fractional step of each level
+    lower = np.floor(at).astype(int)
+    upper = np.minimum(lower + 1, steps - 1)
+    weight = at - lower
+    below = np.take_along_axis(rmse, lower, axis=-1)
+    above = np.take_along_axis(rmse, upper, axis=-1)
+    radius = settings.radius_scale * ((1 - weight) * below + weight * above)
+    return Cones(vertex, axis, length, radius, _orthonormal_basis(axis))
+
+
+def sample_cones(cones: Cones, trials: int, rng: np.random.Generator) -> FloatArray:
+    """Axially stratified samples: (..., trials, N, 3), one point per level per trial."""
+    shape = (*cones.length.shape, trials, cones.radius.shape[-1])
+    levels = cones.radius.shape[-1]
+    xi1 = rng.random(shape)
+    xi2 = rng.random(shape)
+    rho = cones.radius[..., None, :] * np.sqrt(xi1)
+    phi = 2.0 * np.pi * xi2
+    axial = cones.length[..., None, None] * (np.arange(1, levels + 1) / levels)  # (..., 1, N)
+    centre = cones.vertex[..., None, None, :] + axial[..., None] * cones.axis[..., None, None, :]
+    e1 = cones.basis[..., None, None, 0, :]
+    e2 = cones.basis[..., None, None, 1, :]
+    points: FloatArray = (
+        centre + (rho * np.cos(phi))[..., None] * e1 + (rho * np.sin(phi))[..., None] * e2
+    )
+    return points
+
+
+def level_centres(cones: Cones) -> FloatArray:
+    """Axis point of every level, (..., N, 3)."""
+    levels = cones.radius.shape[-1]
+    axial = cones.length[..., None] * (np.arange(1, levels + 1) / levels)
+    result: FloatArray = cones.vertex[..., None, :] + axial[..., None] * cones.axis[..., None, :]
+    return result
+
+
+def conflict_probability(
+    a: Cones, b: Cones, settings: TdcSettings, rng: np.random.Generator
+) -> FloatArray:
+    """P_c for each cone pair of a batch (B,), by Monte Carlo where it is needed.
+
+    Level pairs whose disks cannot come within D_s are never compared; a
+    batch entry where some level pair is within D_s whatever the draw has
+    P_c = 1 exactly, and one where no pair can conflict has P_c = 0: only the
+    uncertain entries are sampled, and only their candidate pairs measured.
+    """
+    centres_a, centres_b = level_centres(a), level_centres(b)
+    gap = np.linalg.norm(centres_a[:, :, None] - centres_b[:, None, :], axis=-1)  # (B, N, N)
+    reach = a.radius[:, :, None] + b.radius[:, None, :]
+    if settings.rule == "time-aligned":
+        aligned = np.eye(gap.shape[-1], dtype=bool)
+        gap = np.where(aligned, gap, np.inf)
+    possible = gap - reach < settings.separation_m
+    certain = (gap + reach < settings.separation_m).any(axis=(1, 2))
+    p = np.where(certain, 1.0, 0.0)
+    todo = possible.any(axis=(1, 2)) & ~certain
+    if not todo.any():
+        return p
+    shape = (int(todo.sum()), settings.trials, a.radius.shape[-1], 2)
+    xi_a, xi_b = rng.random(shape), rng.random(shape)
+    cones_a, cones_b = _select(a, todo), _select(b, todo)
+    hit = cone_conflicts(
+        *_arrays(cones_a),
+        xi_a,
+        *_arrays(cones_b),
+        xi_b,
+        np.ascontiguousarray(possible[todo]),
+        float(settings.separation_m**2),
+    )
+    p[todo] = hit.mean(axis=-1)
+    return p
+
+
+def _arrays(cones: Cones) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    def c(values: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(values, dtype=np.float64)
+
+    return c(cones.vertex), c(cones.axis), c(cones.length), c(cones.radius), c(cones.basis)
+
+
+@dataclass(frozen=True)
+class RiskEstimate:
+    """Collision probabilities of a batch of aircraft pairs."""
+
+    p_step: FloatArray
+    """(P,): P_c of the cones starting now."""
+    p_total: FloatArray
+    """(P,): joint probability over the next k steps."""
+    se_step: FloatArray
+    """(P,): Monte Carlo standard error of ``p_step``."""
+    se_total: FloatArray
+    """(P,): standard error of ``p_total`` (delta method)."""
+    p_by_start: FloatArray
+    """(P, k): P_c of the cones starting 0..k−1 steps ahead."""
+    alert: NDArray[np.bool_]
+    """(P,): ``p_total`` above the alert threshold."""
+
+
+def standard_error(p: FloatArray, n: int) -> FloatArray:
+    """Binomial standard error √(p(1−p)/n)."""
+    result: FloatArray = np.sqrt(np.clip(p * (1 - p), 0.0, None) / n)
+    return result
+
+
+def joint(p_by_start: FloatArray, se_by_start: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """P_total = 1 − Π(1 − p) over the last axis, with its delta-method standard error."""
+    survive = 1.0 - p_by_start
+    total = 1.0 - np.prod(survive, axis=-1)
+    others = np.prod(survive, axis=-1, keepdims=True) / np.where(survive > 0, survive, 1.0)
+    others = np.where(survive > 0, others, 0.0)
+    se = np.sqrt(np.sum((others * se_by_start) ** 2, axis=-1))
+    return total, se
+
+
+def _per_start(values: FloatArray, starts: int) -> FloatArray:
+    """(P, ...) -> (P, starts, ...): the same forecast for every cone start."""
+    return np.broadcast_to(values[:, None], (values.shape[0], starts, *values.shape[1:]))
+
+
+def _select(cones: Cones, mask: NDArray[np.bool_]) -> Cones:
+    return Cones(
+        cones.vertex[mask],
+        cones.axis[mask],
+        cones.length[mask],
+        cones.radius[mask],
+        cones.basis[mask],
+    )
+
+
+@dataclass(frozen=True)
+class TdcEstimator:
+    """The TDC Monte Carlo estimator; implements :class:`muas.risk.base.RiskEstimator`."""
+
+    settings: TdcSettings = field(default_factory=TdcSettings)
+
+    @property
+    def name(self) -> str:
+        return f"tdc-{self.settings.rule}"
+
+    def estimate(
+        self,
+        path_a: FloatArray,
+        rmse_a: FloatArray,
+        path_b: FloatArray,
+        rmse_b: FloatArray,
+        rng: np.random.Generator,
+    ) -> RiskEstimate:
+        """Risk for pairs: paths (P, S, 3) now + forecast steps, RMSE (P, S); S ≥ k + Tc."""
+        s = self.settings
+        path_a, rmse_a = check_path(path_a, rmse_a, "own forecast")
+        path_b, rmse_b = check_path(path_b, rmse_b, "intruder forecast")
+        if path_a.ndim == 2:
+            path_a, rmse_a, path_b, rmse_b = path_a[None], rmse_a[None], path_b[None], rmse_b[None]
+        if path_a.shape != path_b.shape:
+            raise MuasInputError(
+                f"own and intruder forecasts differ in shape: {path_a.shape} vs {path_b.shape}"
+            )
+        k, n_pairs = s.joint_steps, path_a.shape[0]
+        # Batch (pair, start): cones starting 0..k−1 steps ahead, flattened to (P·k,).
+        grid = np.broadcast_to(np.arange(k), (n_pairs, k))
+        cones_a = build_cones(_per_start(path_a, k), _per_start(rmse_a, k), grid, s)
+        cones_b = build_cones(_per_start(path_b, k), _per_start(rmse_b, k), grid, s)
+        flat_a = _select(cones_a, np.ones((n_pairs, k), dtype=bool))
+        flat_b = _select(cones_b, np.ones((n_pairs, k), dtype=bool))
+        p = conflict_probability(flat_a, flat_b, s, rng).reshape(n_pairs, k)
+        se = standard_error(p, s.trials)
+        total, se_total = joint(p, se)
+        return RiskEstimate(
+            p_step=p[:, 0],
+            p_total=total,
+            se_step=se[:, 0],
+            se_total=se_total,
+            p_by_start=p,
+            alert=total > s.alert_threshold,
+        )
