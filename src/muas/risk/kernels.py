@@ -54,12 +54,15 @@ def cone_conflicts(
     xi_b: NDArray[np.float64],
     candidates: NDArray[np.bool_],
     limit_sq: float,
+    aligned: bool,
 ) -> NDArray[np.bool_]:  # pragma: no cover - compiled
     """Conflict flags (B, T) of B cone pairs over T trials.
 
     Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels);
     ``xi_*`` (B, T, N, 2) uniform draws; ``candidates`` (B, N, N) level pairs
-    to compare; ``limit_sq`` = D_s².
+    to compare; ``limit_sq`` = D_s². With ``aligned``, candidate (i, i) is the
+    segment of relative motion from level i-1 (the vertices for i = 0) to
+    level i, checked at its closest point.
     """
     n_batch, n_trials, n_levels, _ = xi_a.shape
     out = np.zeros((n_batch, n_trials), dtype=np.bool_)
@@ -80,6 +83,11 @@ def cone_conflicts(
         t = flat % n_trials
         _place(vertex_a[b], axis_a[b], length_a[b], radius_a[b], basis_a[b], xi_a[b, t], points_a)
         _place(vertex_b[b], axis_b[b], length_b[b], radius_b[b], basis_b[b], xi_b[b, t], points_b)
+        if aligned:
+            out[b, t] = _segments_conflict(
+                vertex_a[b], vertex_b[b], points_a, points_b, candidates[b], limit_sq
+            )
+            continue
         for m in range(counts[b]):
             i = pairs_i[b, m]
             j = pairs_j[b, m]
@@ -90,3 +98,32 @@ def cone_conflicts(
                 out[b, t] = True
                 break
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _segments_conflict(
+    vertex_a: NDArray[np.float64],
+    vertex_b: NDArray[np.float64],
+    points_a: NDArray[np.float64],
+    points_b: NDArray[np.float64],
+    candidates: NDArray[np.bool_],
+    limit_sq: float,
+) -> bool:  # pragma: no cover - compiled
+    previous = vertex_a - vertex_b
+    for i in range(points_a.shape[0]):
+        current = points_a[i] - points_b[i]
+        if candidates[i, i]:
+            step = current - previous
+            length_sq = step[0] * step[0] + step[1] * step[1] + step[2] * step[2]
+            along = 0.0
+            if length_sq > 0.0:
+                along = -(previous[0] * step[0] + previous[1] * step[1] + previous[2] * step[2])
+                along = min(max(along / length_sq, 0.0), 1.0)
+            closest = previous + along * step
+            if (
+                closest[0] * closest[0] + closest[1] * closest[1] + closest[2] * closest[2]
+                < limit_sq
+            ):
+                return True
+        previous = current
+    return False

@@ -2,9 +2,10 @@
 
 Each aircraft's position at a future time is taken as Gaussian about its
 forecast mean, N(mean(t), RMSE(t)² I), independently per sampled time (as the
-cones sample their levels independently). A trial is a conflict when the two
-aircraft are within D_s of each other at the same time, at any of the cone's
-level times. With many samples this is the probability the TDC estimates are
+cones sample their levels independently), at the cone's vertex and level
+times. A trial is a conflict when the two aircraft come within D_s of each
+other at the same time, the relative motion between sampled times taken as
+straight. With many samples this is the probability the TDC estimates are
 judged against: it has the along-track spread and the curved path that a
 straight cone with flat disks leaves out.
 """
@@ -12,6 +13,7 @@ straight cone with flat disks leaves out.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -21,14 +23,16 @@ from muas.risk.tdc import (
     TdcSettings,
     check_path,
     joint,
+    orthonormal_basis,
+    segment_distance_sq,
     standard_error,
 )
 
 
 def _at_levels(values: FloatArray, start: int, settings: TdcSettings) -> FloatArray:
-    """Values (P, S, ...) linearly interpolated at the cone's level times after ``start``."""
+    """Values (P, S, ...) interpolated at the cone's vertex and level times (N + 1)."""
     steps = values.shape[1]
-    at = start + np.arange(1, settings.levels + 1) / settings.levels * settings.cone_steps
+    at = start + np.arange(0, settings.levels + 1) / settings.levels * settings.cone_steps
     lower = np.floor(at).astype(int)
     upper = np.minimum(lower + 1, steps - 1)
     weight = (at - lower).reshape(1, -1, *([1] * (values.ndim - 2)))
@@ -36,15 +40,40 @@ def _at_levels(values: FloatArray, start: int, settings: TdcSettings) -> FloatAr
     return result
 
 
+def _disk_errors(
+    path: FloatArray, sigma: FloatArray, trials: int, scale: float, rng: np.random.Generator
+) -> FloatArray:
+    """Uniform-disk position errors (P, T, N+1, 3) of radius scale·σ across the local path."""
+    tangent = np.gradient(path, axis=1)
+    norm = np.linalg.norm(tangent, axis=-1, keepdims=True)
+    tangent = np.where(norm > 1e-9, tangent / np.maximum(norm, 1e-12), [1.0, 0.0, 0.0])
+    basis = orthonormal_basis(tangent)  # (P, N+1, 2, 3)
+    shape = (path.shape[0], trials, path.shape[1])
+    rho = scale * sigma[:, None] * np.sqrt(rng.random(shape))
+    phi = 2 * np.pi * rng.random(shape)
+    errors: FloatArray = (rho * np.cos(phi))[..., None] * basis[:, None, :, 0] + (
+        rho * np.sin(phi)
+    )[..., None] * basis[:, None, :, 1]
+    return errors
+
+
 @dataclass(frozen=True)
 class GaussianReference:
-    """Time-aligned conflict probability under Gaussian forecast errors; many samples."""
+    """Time-aligned conflict probability by brute-force sampling; many samples.
+
+    ``distribution="gaussian"``: N(mean, RMSE² I) per aircraft (full 3-D,
+    along-track included). ``"disk"``: the cones' own model, uniform in a
+    disk of radius ``radius_scale``·RMSE across the *curved* forecast path,
+    which isolates what the straight cone axis and the level discretisation
+    cost.
+    """
 
     settings: TdcSettings = field(default_factory=lambda: TdcSettings(trials=20_000))
+    distribution: Literal["gaussian", "disk"] = "gaussian"
 
     @property
     def name(self) -> str:
-        return "reference"
+        return f"reference-{self.distribution}"
 
     def estimate(
         self,
@@ -63,12 +92,20 @@ class GaussianReference:
         for start in range(s.joint_steps):
             mean_a, mean_b = _at_levels(path_a, start, s), _at_levels(path_b, start, s)
             sigma_a, sigma_b = _at_levels(rmse_a, start, s), _at_levels(rmse_b, start, s)
-            # The difference of two independent Gaussians is Gaussian.
-            sigma = np.sqrt(sigma_a**2 + sigma_b**2)  # (P, N)
-            offset = mean_a - mean_b  # (P, N, 3)
-            draws = rng.standard_normal((path_a.shape[0], s.trials, s.levels, 3))
-            separation = offset[:, None] + sigma[:, None, :, None] * draws
-            closest = np.sum(separation**2, axis=-1).min(axis=-1)
+            offset = mean_a - mean_b  # (P, N+1, 3)
+            if self.distribution == "gaussian":
+                # The difference of two independent Gaussians is Gaussian.
+                sigma = np.sqrt(sigma_a**2 + sigma_b**2)
+                draws = rng.standard_normal((path_a.shape[0], s.trials, s.levels + 1, 3))
+                separation = offset[:, None] + sigma[:, None, :, None] * draws
+            else:
+                separation = (
+                    offset[:, None]
+                    + _disk_errors(mean_a, sigma_a, s.trials, s.radius_scale, rng)
+                    - _disk_errors(mean_b, sigma_b, s.trials, s.radius_scale, rng)
+                )
+            # Closest approach along the straight segments between sampled times.
+            closest = segment_distance_sq(separation[:, :, :-1], separation[:, :, 1:]).min(axis=-1)
             p[:, start] = np.mean(closest < s.separation_m**2, axis=-1)
         se = standard_error(p, s.trials)
         total, se_total = joint(p, se)

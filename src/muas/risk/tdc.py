@@ -13,8 +13,11 @@ Two conflict rules:
   one per cone, is closer than D_s. With N points per cone it compares N²
   pairs across different times, so the estimate grows with N.
 - ``time-aligned``: points at the same level (the same future time) are
-  compared, N pairs; it estimates the probability that the aircraft are
-  within D_s of each other *at the same time*, the event that matters.
+  compared, and between consecutive levels the relative position is taken as
+  moving on a straight segment (so that at 100 m/s closing speed two aircraft
+  cannot jump past each other between samples); it estimates the probability
+  that the aircraft come within D_s of each other *at the same time*, the
+  event that matters.
 
 P_c = conflicts / trials, with standard error √(p(1−p)/n). The joint risk
 over the next k steps combines the cones starting at the predicted positions
@@ -111,7 +114,7 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     )
 
 
-def _orthonormal_basis(axis: FloatArray) -> FloatArray:
+def orthonormal_basis(axis: FloatArray) -> FloatArray:
     # First vector horizontal (axis × up); a vertical axis has none, so take axis × east.
     horizontal = np.stack([axis[..., 1], -axis[..., 0], np.zeros_like(axis[..., 0])], axis=-1)
     norm = np.sqrt(horizontal[..., 0] ** 2 + horizontal[..., 1] ** 2)[..., None]
@@ -175,7 +178,7 @@ def build_cones(
     below = np.take_along_axis(rmse, lower, axis=-1)
     above = np.take_along_axis(rmse, upper, axis=-1)
     radius = settings.radius_scale * ((1 - weight) * below + weight * above)
-    return Cones(vertex, axis, length, radius, _orthonormal_basis(axis))
+    return Cones(vertex, axis, length, radius, orthonormal_basis(axis))
 
 
 def sample_cones(cones: Cones, trials: int, rng: np.random.Generator) -> FloatArray:
@@ -204,38 +207,66 @@ def level_centres(cones: Cones) -> FloatArray:
     return result
 
 
+def segment_distance_sq(start: FloatArray, end: FloatArray) -> FloatArray:
+    """Squared distance from the origin to segments start→end, (...,) from (..., 3)."""
+    step = end - start
+    length_sq = np.sum(step**2, axis=-1)
+    along = np.clip(-np.sum(start * step, axis=-1) / np.where(length_sq > 0, length_sq, 1.0), 0, 1)
+    closest = start + along[..., None] * step
+    result: FloatArray = np.sum(closest**2, axis=-1)
+    return result
+
+
+def _candidates(
+    a: Cones, b: Cones, settings: TdcSettings
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Level pairs worth measuring (B, N, N), and entries certain to conflict (B,)."""
+    centres_a, centres_b = level_centres(a), level_centres(b)
+    reach = a.radius[:, :, None] + b.radius[:, None, :]  # (B, N, N)
+    limit = settings.separation_m
+    if settings.rule == "any-pair":
+        gap = np.linalg.norm(centres_a[:, :, None] - centres_b[:, None, :], axis=-1)
+        return gap - reach < limit, (gap + reach < limit).any(axis=(1, 2))
+    # Time-aligned: segment i joins the relative positions at levels i-1 and i
+    # (the vertices before level 0); its points move by at most the larger reach.
+    relative = np.concatenate([(a.vertex - b.vertex)[:, None], centres_a - centres_b], axis=1)
+    gap = np.sqrt(segment_distance_sq(relative[:, :-1], relative[:, 1:]))  # (B, N)
+    level_reach = np.diagonal(reach, axis1=1, axis2=2)
+    segment_reach = np.maximum(
+        level_reach,
+        np.concatenate([np.zeros_like(level_reach[:, :1]), level_reach[:, :-1]], axis=1),
+    )
+    possible = np.zeros(reach.shape, dtype=bool)
+    index = np.arange(reach.shape[-1])
+    possible[:, index, index] = gap - segment_reach < limit
+    return possible, (gap + segment_reach < limit).any(axis=1)
+
+
 def conflict_probability(
     a: Cones, b: Cones, settings: TdcSettings, rng: np.random.Generator
 ) -> FloatArray:
     """P_c for each cone pair of a batch (B,), by Monte Carlo where it is needed.
 
-    Level pairs whose disks cannot come within D_s are never compared; a
-    batch entry where some level pair is within D_s whatever the draw has
-    P_c = 1 exactly, and one where no pair can conflict has P_c = 0: only the
-    uncertain entries are sampled, and only their candidate pairs measured.
+    Level pairs (or, time-aligned, segments) that cannot come within D_s are
+    never measured; an entry certain to conflict whatever the draw has
+    P_c = 1 exactly, and one where nothing can conflict has P_c = 0: only the
+    uncertain entries are sampled.
     """
-    centres_a, centres_b = level_centres(a), level_centres(b)
-    gap = np.linalg.norm(centres_a[:, :, None] - centres_b[:, None, :], axis=-1)  # (B, N, N)
-    reach = a.radius[:, :, None] + b.radius[:, None, :]
-    if settings.rule == "time-aligned":
-        aligned = np.eye(gap.shape[-1], dtype=bool)
-        gap = np.where(aligned, gap, np.inf)
-    possible = gap - reach < settings.separation_m
-    certain = (gap + reach < settings.separation_m).any(axis=(1, 2))
+    possible, certain = _candidates(a, b, settings)
     p = np.where(certain, 1.0, 0.0)
     todo = possible.any(axis=(1, 2)) & ~certain
     if not todo.any():
         return p
     shape = (int(todo.sum()), settings.trials, a.radius.shape[-1], 2)
     xi_a, xi_b = rng.random(shape), rng.random(shape)
-    cones_a, cones_b = _select(a, todo), _select(b, todo)
     hit = cone_conflicts(
-        *_arrays(cones_a),
+        *_arrays(_select(a, todo)),
         xi_a,
-        *_arrays(cones_b),
+        *_arrays(_select(b, todo)),
         xi_b,
         np.ascontiguousarray(possible[todo]),
         float(settings.separation_m**2),
+        settings.rule == "time-aligned",
     )
     p[todo] = hit.mean(axis=-1)
     return p

@@ -1,0 +1,164 @@
+"""Trajectory dispersion cones: limits, monotonicity, the reference, bad input."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from muas.errors import MuasInputError
+from muas.risk import GaussianReference, TdcEstimator, TdcSettings, build_cones, sample_cones
+from muas.risk.tdc import joint
+
+STEPS = np.arange(21.0)
+RMSE = np.linspace(0.0, 40.0, 21)  # metres, growing along the forecast
+
+
+def path(start: list[float], velocity: list[float]) -> np.ndarray:
+    return np.asarray(start) + STEPS[:, None] * np.asarray(velocity)
+
+
+OWN = path([0, 0, 300], [50, 0, 0])
+CASES = {
+    "far apart": path([0, 5000, 300], [50, 0, 0]),
+    "coincident": OWN.copy(),
+    "head-on": path([1500, 5, 300], [-50, 0, 0]),
+    "parallel 50 m": path([0, 50, 300], [50, 0, 0]),
+    "parallel 100 m": path([0, 100, 300], [50, 0, 0]),
+    "crossing": path([500, -500, 300], [0, 50, 0]),
+}
+
+
+def estimate(estimator, intruder: np.ndarray, seed: int = 0, rmse: np.ndarray = RMSE):
+    return estimator.estimate(OWN, rmse, intruder, rmse, np.random.default_rng(seed))
+
+
+@pytest.mark.parametrize(
+    "estimator",
+    [
+        TdcEstimator(TdcSettings(rule="any-pair")),
+        TdcEstimator(TdcSettings(rule="time-aligned")),
+        GaussianReference(),
+    ],
+    ids=lambda e: e.name,
+)
+def test_zero_far_apart_and_one_when_coincident(estimator) -> None:
+    far = estimate(estimator, CASES["far apart"])
+    assert far.p_total[0] == 0.0
+    assert not far.alert[0]
+    same = estimate(estimator, CASES["coincident"])
+    assert same.p_step[0] == 1.0
+    assert same.p_total[0] == 1.0
+    assert same.alert[0]
+
+
+@pytest.mark.parametrize("rule", ["any-pair", "time-aligned"])
+def test_monotone_in_the_separation(rule: str) -> None:
+    values = [
+        estimate(
+            TdcEstimator(TdcSettings(rule=rule, separation_m=d)), CASES["parallel 100 m"]
+        ).p_step[0]
+        for d in (20.0, 40.0, 60.0, 80.0)
+    ]
+    assert values == sorted(values)
+    assert values[0] < values[-1]
+
+
+def test_monotone_in_the_radius() -> None:
+    values = []
+    for scale in (0.5, 1.0, 2.0, 4.0):
+        result = estimate(TdcEstimator(TdcSettings(radius_scale=scale)), CASES["parallel 100 m"])
+        values.append((result.p_step[0], result.se_step[0]))
+    for (low, se_low), (high, se_high) in itertools.pairwise(values):
+        assert high >= low - 3 * np.hypot(se_low, se_high)
+    assert values[-1][0] > values[0][0] + 0.1
+
+
+def test_any_pair_grows_with_the_number_of_levels() -> None:
+    coarse = estimate(TdcEstimator(TdcSettings(levels=5)), CASES["crossing"]).p_step[0]
+    fine = estimate(TdcEstimator(TdcSettings(levels=40)), CASES["crossing"]).p_step[0]
+    assert fine > coarse + 0.05
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_time_aligned_agrees_with_the_reference_of_its_own_model(case: str) -> None:
+    # The disk reference samples the cones' own model across the forecast
+    # path with 20x the trials: the estimator must agree within 3 standard
+    # errors (two-proportion test) at every cone start.
+    aligned = estimate(TdcEstimator(TdcSettings(rule="time-aligned")), CASES[case], seed=1)
+    reference = estimate(GaussianReference(distribution="disk"), CASES[case], seed=2)
+    ours, theirs = aligned.p_by_start[0], reference.p_by_start[0]
+    pooled = (ours * 1000 + theirs * 20000) / 21000
+    se = np.sqrt(pooled * (1 - pooled) * (1 / 1000 + 1 / 20000))
+    assert np.all(np.abs(ours - theirs) <= 3 * se + 1e-12)
+
+
+def test_any_pair_overestimates_a_head_on_pass() -> None:
+    # The head-on pair passes 5 m apart once, at t = 15 s: the any-pair rule
+    # also counts points of the two cones that are close at different times.
+    any_pair = estimate(TdcEstimator(TdcSettings(rule="any-pair")), CASES["head-on"])
+    gaussian = estimate(GaussianReference(), CASES["head-on"], seed=3)
+    assert any_pair.p_by_start[0, -1] > 0.95
+    assert gaussian.p_by_start[0, -1] < 0.85
+
+
+def test_same_seed_same_numbers() -> None:
+    estimator = TdcEstimator()
+    first = estimate(estimator, CASES["crossing"], seed=7)
+    second = estimate(estimator, CASES["crossing"], seed=7)
+    np.testing.assert_array_equal(first.p_by_start, second.p_by_start)
+    other = estimate(estimator, CASES["crossing"], seed=8)
+    assert not np.array_equal(first.p_by_start, other.p_by_start)
+
+
+def test_batched_pairs_match_single_pairs() -> None:
+    intruders = np.stack([CASES["crossing"], CASES["parallel 100 m"], CASES["far apart"]])
+    own = np.broadcast_to(OWN, intruders.shape)
+    rmse = np.broadcast_to(RMSE, intruders.shape[:2])
+    estimator = TdcEstimator(TdcSettings(trials=4000))
+    batch = estimator.estimate(own, rmse, intruders, rmse, np.random.default_rng(0))
+    for i, intruder in enumerate(intruders):
+        single = estimator.estimate(OWN, RMSE, intruder, RMSE, np.random.default_rng(i + 10))
+        assert abs(batch.p_step[i] - single.p_step[0]) <= 4 * max(batch.se_step[i], 0.005)
+
+
+def test_joint_probability_and_its_error() -> None:
+    p = np.array([[0.1, 0.2, 0.0]])
+    total, se = joint(p, np.array([[0.01, 0.02, 0.0]]))
+    assert total[0] == pytest.approx(1 - 0.9 * 0.8)
+    assert se[0] == pytest.approx(np.hypot(0.8 * 0.01, 0.9 * 0.02))
+
+
+def test_disk_sampling_is_uniform_over_the_area() -> None:
+    settings = TdcSettings(levels=4, cone_steps=10)
+    cones = build_cones(OWN[None], np.full((1, 21), 10.0), 0, settings)
+    points = sample_cones(cones, 50_000, np.random.default_rng(0))[0]  # (T, N, 3)
+    centre = OWN[None, None, 0] + (np.arange(1, 5) / 4 * 500.0)[None, :, None] * [1, 0, 0]
+    radial = np.linalg.norm(points - centre, axis=-1)
+    radius = settings.radius_scale * 10.0
+    assert radial.max() <= radius + 1e-9
+    assert np.mean(radial < radius / 2) == pytest.approx(0.25, abs=0.01)  # area share, not 0.5
+    np.testing.assert_allclose(points[..., 0].mean(axis=0), centre[0, :, 0], atol=0.5)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda p, r: (p.copy() * np.nan, r), "NaN or infinite"),
+        (lambda p, r: (p, -r - 1), "cannot be negative"),
+        (lambda p, r: (p[:5], r[:5]), "a cone of 10 steps"),
+        (lambda p, r: (p, r[:10]), "does not match the path"),
+    ],
+)
+def test_bad_forecasts(mutate, message: str) -> None:
+    own, rmse = mutate(OWN, RMSE)
+    with pytest.raises(MuasInputError, match=message):
+        TdcEstimator().estimate(own, rmse, own, rmse, np.random.default_rng(0))
+
+
+def test_bad_settings() -> None:
+    with pytest.raises(MuasInputError, match="trials must be an integer >= 1"):
+        TdcSettings(trials=0)
+    with pytest.raises(MuasInputError, match="unknown TDC rule"):
+        TdcSettings(rule="nearest")  # type: ignore[arg-type]
