@@ -6,7 +6,7 @@ so no global figure state is touched and nothing needs a display.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from muas.data.io import atomic_path
 from muas.data.table import TrajectoryTable
 from muas.data.windows import Windows
+from muas.risk.tdc import Cones
 
 FloatArray = NDArray[np.float64]
 
@@ -120,3 +121,74 @@ def prediction_figures(
         )
         paths.append(save_figure(figure, Path(folder) / f"prediction_{label or 'all'}.png"))
     return paths
+
+
+def _circle(centre: FloatArray, basis: FloatArray, radius: float, n: int = 24) -> FloatArray:
+    angle = np.linspace(0, 2 * np.pi, n)
+    result: FloatArray = (
+        centre
+        + radius * np.cos(angle)[:, None] * basis[0]
+        + radius * np.sin(angle)[:, None] * basis[1]
+    )
+    return result
+
+
+def cones_figure(
+    cones: Sequence[tuple[str, str, Cones, FloatArray, FloatArray]], title: str
+) -> Figure:
+    """3-D plot of dispersion cones (like the paper's Figure 9).
+
+    Args:
+        cones: (label, colour, cone (single), forecast path (S, 3), samples (T, N, 3)).
+    """
+    figure = Figure(figsize=(6.5, 5.0))
+    axes = figure.add_subplot(projection="3d")
+    for label, colour, cone, path, samples in cones:
+        axes.plot(
+            path[:, 0], path[:, 1], path[:, 2], color=colour, linewidth=2, label=f"{label} forecast"
+        )
+        levels = cone.radius.shape[-1]
+        for i in range(0, levels, max(1, levels // 8)):
+            centre = cone.vertex + cone.length * (i + 1) / levels * cone.axis
+            ring = _circle(centre, cone.basis, float(cone.radius[i]))
+            axes.plot(ring[:, 0], ring[:, 1], ring[:, 2], color=colour, alpha=0.35, linewidth=0.8)
+        tip = cone.vertex + cone.length * cone.axis
+        for k in range(0, 24, 6):
+            rim = _circle(tip, cone.basis, float(cone.radius[-1]))[k]
+            axes.plot(*np.stack([cone.vertex, rim]).T, color=colour, alpha=0.35, linewidth=0.8)
+        points = samples[: min(len(samples), 60)].reshape(-1, 3)
+        axes.scatter(points[:, 0], points[:, 1], points[:, 2], s=1, color=colour, alpha=0.3)
+    axes.set_xlabel("east [m]")
+    axes.set_ylabel("north [m]")
+    axes.set_zlabel("up [m]")
+    axes.set_title(title)
+    axes.legend(fontsize=7, loc="upper left")
+    return figure
+
+
+def probability_figure(
+    t: FloatArray,
+    p_step: FloatArray,
+    p_total: FloatArray,
+    threshold: float,
+    distance_m: FloatArray | None = None,
+) -> Figure:
+    """Collision probability over time with the alert threshold and alert steps (like Figure 11)."""
+    figure = Figure(figsize=(7.0, 3.8))
+    axes = figure.add_subplot()
+    axes.plot(t, p_step, marker=".", linewidth=1, label="P_c (cones starting now)")
+    axes.plot(t, p_total, linewidth=1.5, label="P_total (next k steps)")
+    alert = p_total > threshold
+    axes.scatter(t[alert], p_total[alert], color="red", s=14, zorder=3, label="alert")
+    axes.axhline(
+        threshold, color="red", linestyle="--", linewidth=1, label=f"threshold {threshold:g}"
+    )
+    axes.set_xlabel("time [s]")
+    axes.set_ylabel("probability")
+    axes.set_ylim(-0.02, 1.02)
+    if distance_m is not None:
+        twin = axes.twinx()
+        twin.plot(t, distance_m, color="grey", linewidth=1, alpha=0.6)
+        twin.set_ylabel("true separation [m]", color="grey")
+    axes.legend(fontsize=7, loc="upper left")
+    return figure

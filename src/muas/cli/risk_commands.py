@@ -1,0 +1,173 @@
+"""``muas risk``: collision probability over an encounter of two trajectories."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import click
+import numpy as np
+import pandas as pd
+
+from muas.data import read_table
+from muas.data.io import atomic_directory, check_output_directory
+from muas.errors import MuasInputError
+from muas.prediction.base import Predictor
+from muas.prediction.priors import physical_predictor
+from muas.prediction.store import load_bundle
+from muas.reporting.figures import cones_figure, probability_figure, save_figure
+from muas.risk import Cones, TdcEstimator, TdcSettings, build_cones, sample_cones
+from muas.risk.encounter import encounter_risk
+
+log = logging.getLogger("muas")
+
+
+def choose_predictor(model_dir: Path | None, name: str | None) -> Predictor:
+    """The model directory's ``name`` (default ekf-lstm, else lstm), or a physical prior."""
+    if model_dir is None:
+        if name is None:
+            raise MuasInputError("give --model-dir DIR or --predictor cv|ctr|ekf")
+        return physical_predictor(name)
+    bundle = load_bundle(model_dir)
+    wanted = name or ("ekf-lstm" if "ekf-lstm" in bundle.predictors else "lstm")
+    if wanted not in bundle.predictors:
+        raise MuasInputError(
+            f"{model_dir} has no {wanted!r} model (it has {', '.join(bundle.predictors)})"
+        )
+    return bundle.predictors[wanted]
+
+
+@click.command("risk")
+@click.option("--data", required=True, type=click.Path(path_type=Path), help="Trajectory table.")
+@click.option("--own", "own_id", required=True, help="traj_id of the own aircraft (the UAV).")
+@click.option("--intruder", "intruder_id", required=True, help="traj_id of the intruder.")
+@click.option("--model-dir", type=click.Path(path_type=Path), default=None, help="From muas train.")
+@click.option(
+    "--predictor",
+    type=click.Choice(["cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm"]),
+    default=None,
+    help="Which predictor (physical ones work without --model-dir).",
+)
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="Report folder.")
+@click.option(
+    "--rule",
+    type=click.Choice(["any-pair", "time-aligned"]),
+    default="any-pair",
+    show_default=True,
+    help="Conflict rule: the paper's, or same-time pairs.",
+)
+@click.option("--trials", default=1000, show_default=True, type=int, help="Monte Carlo trials.")
+@click.option("--levels", default=20, show_default=True, type=int, help="Points per cone (N).")
+@click.option(
+    "--cone-steps", default=10, show_default=True, type=int, help="Cone length Tc, steps."
+)
+@click.option("--joint-steps", default=10, show_default=True, type=int, help="k for P_total.")
+@click.option(
+    "--separation", "separation_m", default=40.0, show_default=True, type=float, help="D_s, m."
+)
+@click.option("--threshold", default=0.1, show_default=True, type=float, help="Alert threshold.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Monte Carlo seed.")
+def risk(
+    data: Path,
+    own_id: str,
+    intruder_id: str,
+    model_dir: Path | None,
+    predictor: str | None,
+    out: Path,
+    rule: str,
+    trials: int,
+    levels: int,
+    cone_steps: int,
+    joint_steps: int,
+    separation_m: float,
+    threshold: float,
+    seed: int,
+) -> None:
+    """Collision probability of two trajectories over time, with trajectory dispersion cones.
+
+    At every time both aircraft have a full history, each is forecast and the
+    TDC estimator gives P_c (cones starting now) and P_total over the next k
+    steps; an alert is raised when P_total exceeds the threshold. Writes
+    risk.csv (t, p_step, p_total, alert, se_step, se_total, distance_m),
+    risk.json (summary), figures/cones.png and figures/probability.png.
+
+    \b
+    Example:
+      muas risk --data encounter.parquet --own uav --intruder c172 --predictor ctr --out risk/
+    """
+    check_output_directory(out, "risk.csv")
+    settings = TdcSettings(
+        trials=trials,
+        levels=levels,
+        cone_steps=cone_steps,
+        joint_steps=joint_steps,
+        separation_m=separation_m,
+        alert_threshold=threshold,
+        rule=rule,  # type: ignore[arg-type]
+    )
+    model = choose_predictor(model_dir, predictor)
+    if model.horizon < settings.steps_needed:
+        raise MuasInputError(
+            f"the predictor forecasts {model.horizon} steps; cones of {cone_steps} steps over "
+            f"{joint_steps} starts need {settings.steps_needed}"
+        )
+    table = read_table(data)
+    rng = np.random.default_rng(seed)
+    result = encounter_risk(table, own_id, intruder_id, model, model, TdcEstimator(settings), rng)
+    estimate = result.estimate
+    frame = pd.DataFrame(
+        {
+            "t": result.t,
+            "p_step": estimate.p_step,
+            "p_total": estimate.p_total,
+            "alert": estimate.alert.astype(int),
+            "se_step": estimate.se_step,
+            "se_total": estimate.se_total,
+            "distance_m": result.true_distance_m,
+        }
+    )
+    worst = int(np.argmax(estimate.p_total))
+    summary = {
+        "own": own_id,
+        "intruder": intruder_id,
+        "predictor": model.name,
+        "rule": rule,
+        "settings": settings.__dict__,
+        "times": len(frame),
+        "first_alert_s": float(result.alert_times[0]) if len(result.alert_times) else None,
+        "alerts": int(estimate.alert.sum()),
+        "max_p_total": float(estimate.p_total.max()),
+        "max_p_total_at_s": float(result.t[worst]),
+        "min_distance_m": float(result.true_distance_m.min()),
+    }
+    cones = []
+    for label, colour, path, rmse in (
+        ("own", "tab:blue", result.path_own[worst], result.rmse_own[worst]),
+        ("intruder", "tab:red", result.path_intruder[worst], result.rmse_intruder[worst]),
+    ):
+        cone = build_cones(path[None], rmse[None], 0, settings)
+        samples = sample_cones(cone, 200, np.random.default_rng(seed))[0]
+        single = Cones(cone.vertex[0], cone.axis[0], cone.length[0], cone.radius[0], cone.basis[0])
+        cones.append((label, colour, single, path, samples))
+    with atomic_directory(out, "risk.csv") as tmp:
+        frame.to_csv(tmp / "risk.csv", index=False)
+        (tmp / "risk.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+        title = f"cones at t = {result.t[worst]:g} s, P_c = {estimate.p_step[worst]:.2f}"
+        save_figure(cones_figure(cones, title), tmp / "figures" / "cones.png")
+        save_figure(
+            probability_figure(
+                result.t, estimate.p_step, estimate.p_total, threshold, result.true_distance_m
+            ),
+            tmp / "figures" / "probability.png",
+        )
+    first = summary["first_alert_s"]
+    click.echo(
+        f"{len(frame)} estimates; max P_total {summary['max_p_total']:.3f} at "
+        f"{summary['max_p_total_at_s']:g} s; "
+        + (f"first alert at {first:g} s" if first is not None else "no alert")
+    )
+    click.echo(f"wrote {out}")
+
+
+COMMANDS = [risk]

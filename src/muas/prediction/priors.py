@@ -1,0 +1,95 @@
+"""Physical predictors with a built-in RMSE(t), for use without a trained model directory.
+
+The RMSE(t) tables were measured on the validation split of a generated
+dataset (``muas generate --per-class 20 --seed 0``, Cessna 172, all five
+maneuver classes, 1 s step) when this version was released. They describe
+maneuvering general-aviation traffic; a model directory trained on your own
+data (``muas train``) gives calibrated ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from muas.errors import MuasInputError
+from muas.prediction.calibration import Calibrated
+from muas.prediction.ekf import KalmanPredictor
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+
+PRIOR_RMSE_M: dict[str, tuple[float, ...]] = {
+    "cv": (
+        26.9,
+        40.0,
+        54.3,
+        69.4,
+        85.2,
+        101.7,
+        118.6,
+        136.1,
+        153.9,
+        172.0,
+        190.5,
+        209.1,
+        228.0,
+        247.2,
+        266.7,
+        286.5,
+        306.8,
+        327.5,
+        348.7,
+        370.4,
+    ),
+    "ctr": (
+        10.0,
+        20.8,
+        34.7,
+        50.8,
+        68.9,
+        88.4,
+        108.9,
+        130.3,
+        152.2,
+        174.6,
+        197.3,
+        220.5,
+        244.0,
+        267.7,
+        291.3,
+        314.6,
+        337.4,
+        359.4,
+        380.5,
+        401.1,
+    ),
+    "ekf": (
+        8.6,
+        18.9,
+        32.9,
+        50.6,
+        71.5,
+        95.6,
+        122.5,
+        152.1,
+        184.4,
+        219.5,
+        257.7,
+        299.1,
+        344.0,
+        392.3,
+        443.7,
+        497.8,
+        554.4,
+        613.3,
+        674.4,
+        737.8,
+    ),
+}
+"""Per-axis validation RMSE at steps 1..20 (1 s), metres."""
+
+
+def physical_predictor(name: str) -> Calibrated:
+    """``cv``, ``ctr`` or ``ekf`` (L = 10, H = 20, 1 s) with its prior RMSE(t)."""
+    makers = {"cv": ConstantVelocity, "ctr": ConstantTurnRate, "ekf": KalmanPredictor}
+    if name not in makers:
+        raise MuasInputError(f"unknown physical predictor {name!r} (cv, ctr, ekf)")
+    return Calibrated(makers[name](), np.asarray(PRIOR_RMSE_M[name]))
