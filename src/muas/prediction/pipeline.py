@@ -44,6 +44,8 @@ class Preset:
     max_epochs: int
     phases: int
     """Resampling phases for training windows (1: none)."""
+    history_noise_m: float = 0.0
+    """Noise augmentation of training histories (see TrainSettings)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -52,7 +54,7 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     # Chosen by measurement (see docs/prediction.md): track-aligned input and
     # direct multi-step output, small enough to train in minutes on 2 cores.
-    "default": Preset("track", "direct", 64, 2, 32, 2, 1e-3, 60, 3),
+    "default": Preset("track", "direct", 64, 2, 32, 2, 1e-3, 60, 3, history_noise_m=5.0),
     # The paper's Table 1 / §2.1.3: absolute Min-Max input, one-step rollout,
     # 2 x 1000 LSTM, Adam 1e-4, 100 epochs. Meant for a GPU.
     "paper": Preset("absolute", "one-step", 1000, 2, 128, 2, 1e-4, 100, 1),
@@ -121,6 +123,7 @@ def train_settings(plan: TrainingPlan, architecture: str) -> TrainSettings:
         representation=preset.representation,
         learning_rate=preset.learning_rate,
         max_epochs=plan.epochs or preset.max_epochs,
+        history_noise_m=preset.history_noise_m,
         patience=plan.patience,
         seed=plan.seed,
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -32,6 +32,10 @@ class TrainSettings:
     max_epochs: int = 100
     patience: int = 15
     """Stop after this many epochs without a better validation loss (0: never)."""
+    history_noise_m: float = 0.0
+    """If > 0, also train on a copy of every window whose history carries N(0, σ²)
+    position noise, σ drawn uniformly in [0, this] per window (targets stay true):
+    networks then hold up on measured, not only on clean, histories."""
     mirror: bool = True
     """With a track-aligned input, also train on every window mirrored about its track
     (a left turn becomes a right turn): a physically valid maneuver for free."""
@@ -93,6 +97,14 @@ def train_network(
         return _tensors(inputs, targets)
 
     x_train, y_train = prepare(train)
+    if settings.history_noise_m > 0:
+        rng = np.random.default_rng(settings.seed)
+        sigma = rng.uniform(0, settings.history_noise_m, (len(train), 1, 1))
+        noisy = replace(
+            train, history=train.history + sigma * rng.standard_normal(train.history.shape)
+        )
+        x_noisy, y_noisy = prepare(noisy)
+        x_train, y_train = torch.cat([x_train, x_noisy]), torch.cat([y_train, y_noisy])
     if settings.mirror and representation.name != "absolute":
         flip = torch.tensor([1.0, -1.0, 1.0])
         x_train = torch.cat([x_train, x_train * flip])
@@ -100,6 +112,8 @@ def train_network(
     x_val, y_val = prepare(val)
     net = SequenceNet(settings.network, input_length=x_train.shape[1])
     optimiser = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
+    # Halve the step when validation stalls: fast early progress, fine convergence late.
+    schedule = torch.optim.lr_scheduler.ReduceLROnPlateau(optimiser, factor=0.5, patience=3)
     loss_fn = torch.nn.MSELoss()
     log = TrainLog()
     best_loss, best_state, stale = float("inf"), copy.deepcopy(net.state_dict()), 0
@@ -129,6 +143,7 @@ def train_network(
         log.train_loss.append(total / len(order))
         log.val_loss.append(val_loss)
         log.epoch_s.append(time.perf_counter() - epoch_start)
+        schedule.step(val_loss)
         if val_loss < best_loss:
             best_loss, best_state, stale, log.best_epoch = (
                 val_loss,
