@@ -24,6 +24,7 @@ from muas.prediction.neural import NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import TrainingPlan, train_settings
 from muas.prediction.representation import TrackAligned
 from muas.prediction.training import train_network
+from muas.risk import TdcEstimator, TdcSettings
 
 
 def synthetic_state_vectors(n_rows: int, seed: int = 0) -> pd.DataFrame:
@@ -173,6 +174,37 @@ def _train_epoch(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
     }
 
 
+def _crossing_pairs(n_pairs: int, seed: int = 0) -> tuple[np.ndarray, ...]:
+    """Forecast paths (P, 21, 3) and RMSE (P, 21) of crossing encounters with random miss."""
+    rng = np.random.default_rng(seed)
+    steps = np.arange(21.0)[:, None]
+    own = np.array([0.0, 0.0, 300.0]) + steps * [50.0, 0.0, 0.0]
+    miss = rng.uniform(0, 150, n_pairs)
+    intruder = np.stack(
+        [np.array([500.0, -500.0 + m, 300.0]) + steps * [0.0, 50.0, 0.0] for m in miss]
+    )
+    rmse = np.broadcast_to(np.linspace(0.0, 40.0, 21), (n_pairs, 21))
+    return np.broadcast_to(own, intruder.shape), rmse, intruder, rmse
+
+
+def _tdc_case(name: str, joint_steps: int, n_pairs: int, rule: str) -> BenchCase:
+    def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+        settings = TdcSettings(joint_steps=joint_steps, rule=rule)  # type: ignore[arg-type]
+        estimator = TdcEstimator(settings)
+        own, rmse_own, intruder, rmse_intruder = _crossing_pairs(n_pairs)
+        rng = np.random.default_rng(0)
+        return (lambda: estimator.estimate(own, rmse_own, intruder, rmse_intruder, rng)), {
+            "pairs": n_pairs,
+            "trials": settings.trials,
+            "levels": settings.levels,
+            "joint_steps": joint_steps,
+            "rule": rule,
+            "geometry": "crossing, miss 0-150 m",
+        }
+
+    return BenchCase(name, setup, repeats=50, quick_repeats=5, warmup=3)
+
+
 def all_cases() -> list[BenchCase]:
     """Every benchmark case muas has, in pipeline order."""
     return [
@@ -188,4 +220,9 @@ def all_cases() -> list[BenchCase]:
         BenchCase(
             "prediction.lstm.train_epoch", _train_epoch, repeats=3, quick_repeats=1, warmup=1
         ),
+        _tdc_case("risk.tdc.step", 1, 1, "any-pair"),
+        _tdc_case("risk.tdc.joint", 10, 1, "any-pair"),
+        _tdc_case("risk.tdc.step.100", 1, 100, "any-pair"),
+        _tdc_case("risk.tdc-aligned.step", 1, 1, "time-aligned"),
+        _tdc_case("risk.tdc-aligned.joint", 10, 1, "time-aligned"),
     ]

@@ -31,9 +31,13 @@ def _place(
     for i in range(levels):
         along = length * (i + 1) / levels
         rho = radius[i] * math.sqrt(xi[i, 0])
-        phi = 2.0 * math.pi * xi[i, 1]
-        u = rho * math.cos(phi)
-        v = rho * math.sin(phi)
+        cos = math.cos(2.0 * math.pi * xi[i, 1])
+        # sin(2πξ) from cos: one transcendental call instead of two (the hot spot).
+        sin = math.sqrt(max(0.0, 1.0 - cos * cos))
+        if xi[i, 1] > 0.5:
+            sin = -sin
+        u = rho * cos
+        v = rho * sin
         for k in range(3):
             out[i, k] = vertex[k] + along * axis[k] + u * basis[0, k] + v * basis[1, k]
 
@@ -109,21 +113,22 @@ def _segments_conflict(
     candidates: NDArray[np.bool_],
     limit_sq: float,
 ) -> bool:  # pragma: no cover - compiled
-    previous = vertex_a - vertex_b
+    # Scalars only: small temporary arrays would be heap allocations in the loop.
+    px = vertex_a[0] - vertex_b[0]
+    py = vertex_a[1] - vertex_b[1]
+    pz = vertex_a[2] - vertex_b[2]
     for i in range(points_a.shape[0]):
-        current = points_a[i] - points_b[i]
+        cx = points_a[i, 0] - points_b[i, 0]
+        cy = points_a[i, 1] - points_b[i, 1]
+        cz = points_a[i, 2] - points_b[i, 2]
         if candidates[i, i]:
-            step = current - previous
-            length_sq = step[0] * step[0] + step[1] * step[1] + step[2] * step[2]
+            sx, sy, sz = cx - px, cy - py, cz - pz
+            length_sq = sx * sx + sy * sy + sz * sz
             along = 0.0
             if length_sq > 0.0:
-                along = -(previous[0] * step[0] + previous[1] * step[1] + previous[2] * step[2])
-                along = min(max(along / length_sq, 0.0), 1.0)
-            closest = previous + along * step
-            if (
-                closest[0] * closest[0] + closest[1] * closest[1] + closest[2] * closest[2]
-                < limit_sq
-            ):
+                along = min(max(-(px * sx + py * sy + pz * sz) / length_sq, 0.0), 1.0)
+            qx, qy, qz = px + along * sx, py + along * sy, pz + along * sz
+            if qx * qx + qy * qy + qz * qz < limit_sq:
                 return True
-        previous = current
+        px, py, pz = cx, cy, cz
     return False
