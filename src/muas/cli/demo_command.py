@@ -21,12 +21,20 @@ from muas.reporting.demo import DemoSettings, run_demo
 def demo(out: Path, seed: int) -> None:
     """Run the pipeline end to end on small embedded defaults.
 
+    Imports a real ADS-B sample, generates a small JSBSim dataset, trains and
+    evaluates every predictor (Table 2), and estimates collision risk over an
+    encounter; the last line names the summary file.
+
     \b
     Example:
       muas demo --out muas-demo
     """
-    result = run_demo(DemoSettings(out_dir=out, seed=seed))
-    click.echo(f"demo output: {result.report or result.out_dir}")
+
+    def stage(name: str) -> None:
+        click.echo(f"muas demo: {name}", err=True)
+
+    result = run_demo(DemoSettings(out_dir=out, seed=seed), stage)
+    click.echo(f"demo output: {result.summary}")
 
 
 COMMANDS = [demo]

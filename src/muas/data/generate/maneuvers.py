@@ -24,7 +24,7 @@ the airframe's cruise range, altitude 2 500–7 500 ft and heading 0–360°):
     (−35° for aerobatic types) with the throttle at 0.1–0.4, until the speed
     reaches entry +15–40 kt (at most 92 % of Vne) or 5–15 s have passed; then
     a pull-up at 2.0–3.5 g (at most 75 % of the limit load) to level flight,
-    and altitude hold. Altitude drops 100–700 m. Checked: ≥ 60 m lost, the
+    and altitude hold. Altitude drops 85–230 m (10th–90th percentile). Checked: ≥ 60 m lost, the
     pitch reached the dive angle within 4°, load factor ≥ 1.5 g in the pull.
 ``roll``
     Rapid bank reversals (GA types are not cleared for full aileron rolls):
