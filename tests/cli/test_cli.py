@@ -24,7 +24,9 @@ def muas(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str
     )
 
 
-@pytest.mark.parametrize("command", ["info", "import-adsb", "bench", "demo"])
+@pytest.mark.parametrize(
+    "command", ["info", "import-adsb", "generate", "train", "evaluate", "risk", "bench", "demo"]
+)
 def test_every_command_has_help_with_an_example(command: str) -> None:
     result = muas(command, "--help")
     assert result.returncode == 0

@@ -49,6 +49,3 @@ def bench(out: Path | None, only: tuple[str, ...], quick: bool, list_only: bool)
         with atomic_path(out) as tmp:
             tmp.write_text(json.dumps(document, indent=2) + "\n")
         click.echo(f"wrote {out}")
-
-
-COMMANDS = [bench]

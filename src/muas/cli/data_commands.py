@@ -250,6 +250,3 @@ def generate(
     if figures is not None:
         for path in plot_class_samples(table, figures, seed=seed):
             click.echo(f"wrote {path}")
-
-
-COMMANDS = [info, import_adsb, generate]

@@ -35,6 +35,3 @@ def demo(out: Path, seed: int) -> None:
 
     result = run_demo(DemoSettings(out_dir=out, seed=seed), stage)
     click.echo(f"demo output: {result.summary}")
-
-
-COMMANDS = [demo]

@@ -14,13 +14,14 @@ from collections.abc import Sequence
 import click
 
 from muas import __version__
-from muas.cli.commands import register
+from muas.cli.commands import LazyGroup
 from muas.errors import MuasInputError
 
 log = logging.getLogger("muas")
 
 
 @click.group(
+    cls=LazyGroup,
     context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
     epilog="Run 'muas COMMAND --help' for a command's options and an example.",
 )
@@ -36,9 +37,6 @@ def cli(debug: bool, verbose: int, quiet: bool) -> None:
     """
     level = logging.WARNING if quiet else (logging.DEBUG if verbose > 1 or debug else logging.INFO)
     logging.basicConfig(stream=sys.stderr, level=level, format="muas: %(message)s", force=True)
-
-
-register(cli)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

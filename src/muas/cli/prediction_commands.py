@@ -143,6 +143,3 @@ def evaluate(
     for _, row in average.iterrows():
         click.echo(f"{row['model']:>9s}  ADE {row['value']:8.1f} m")
     click.echo(f"wrote {out}")
-
-
-COMMANDS = [train, evaluate]

@@ -168,6 +168,3 @@ def risk(
         + (f"first alert at {first:g} s" if first is not None else "no alert")
     )
     click.echo(f"wrote {out}")
-
-
-COMMANDS = [risk]
