@@ -98,3 +98,26 @@ def test_bad_model_directories(tmp_path: Path, saved_bundle: Path) -> None:
     (copy / "lstm.pt").unlink()
     with pytest.raises(ModelDirError, match=r"lstm\.pt is missing"):
         load_bundle(copy)
+
+
+def test_tracker_filters_noisy_measurements(small_bundle: ModelBundle) -> None:
+    from muas.prediction.fusion import EkfLstmTracker
+
+    lstm = small_bundle.predictors["lstm"]
+    assert isinstance(lstm, NeuralPredictor)
+    tracker = EkfLstmTracker(lstm, measurement_noise_m=10.0)
+    rng = np.random.default_rng(0)
+    t = np.arange(60.0)
+    truth = np.stack(
+        [np.column_stack([50 * t, 0 * t, 500 + 0 * t]), np.column_stack([0 * t, 45 * t, 800 + t])],
+        axis=1,
+    )  # (T, 2 aircraft, 3)
+    errors_raw, errors_filtered = [], []
+    for k in range(len(t)):
+        measured = truth[k] + rng.normal(0, 10.0, (2, 3))
+        filtered = tracker.step(measured)
+        assert filtered.shape == (2, 3)
+        if k >= 20:  # after the filter and the LSTM prior have warmed up
+            errors_raw.append(np.linalg.norm(measured - truth[k], axis=-1))
+            errors_filtered.append(np.linalg.norm(filtered - truth[k], axis=-1))
+    assert np.mean(errors_filtered) < np.mean(errors_raw)
