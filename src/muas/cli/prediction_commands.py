@@ -20,6 +20,7 @@ from muas.prediction.evaluation import (
     noisy,
     table2,
 )
+from muas.prediction.fusion import EkfLstmPredictor
 from muas.prediction.pipeline import PRESETS, TrainingPlan, train_models, train_settings
 from muas.prediction.store import load_bundle, save_bundle
 from muas.prediction.training import EpochCallback
@@ -107,6 +108,8 @@ def evaluate(
 ) -> None:
     """Score every model on held-out trajectories: Table 2 and one figure per class.
 
+    With --noise, the EKF-LSTM is told the noise level and filters the
+    measured history before forecasting (the other models see it raw).
     Uses the model's test split when DATA is its training set, else every
     trajectory of DATA the model never saw. Writes table2.csv
     (maneuver, metric, model, value), table2.md (with the paper's figures),
@@ -129,10 +132,15 @@ def evaluate(
     windows = evaluation_windows(table, bundle.split, bundle.history, bundle.horizon, bundle.step_s)
     history = noisy(windows.history, noise_m, seed)
     steps = horizon or bundle.horizon
-    forecasts = {k: v[:, :steps] for k, v in forecast_all(bundle.predictors, history).items()}
+    predictors = dict(bundle.predictors)
+    fused = predictors.get("ekf-lstm")
+    if noise_m > 0 and isinstance(fused, EkfLstmPredictor):
+        # The fusion knows its sensor: it filters the measured history first.
+        predictors["ekf-lstm"] = replace(fused, measurement_noise_m=noise_m)
+    forecasts = {k: v[:, :steps] for k, v in forecast_all(predictors, history).items()}
     truncated = replace(windows, future=windows.future[:, :steps])
     results = table2(forecasts, truncated)
-    coverage = interval_coverage(bundle.predictors, history, windows.future)
+    coverage = interval_coverage(predictors, history, windows.future)
     with atomic_directory(out, "table2.csv") as tmp:
         results[["maneuver", "metric", "model", "value"]].to_csv(tmp / "table2.csv", index=False)
         (tmp / "table2.md").write_text(table2_markdown(results))

@@ -105,12 +105,22 @@ def apply_gains(windows: FloatArray, f: FloatArray, gains: FloatArray) -> FloatA
 
     Initialised at the first measurement with zero velocity and acceleration.
     """
+    return filtered_positions(windows, f, gains)[1]
+
+
+def filtered_positions(
+    windows: FloatArray, f: FloatArray, gains: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Filtered positions at every step (n, L, 3) and the final state (n, 9)."""
     x = np.zeros((windows.shape[0], STATE_SIZE))
     x[:, :3] = windows[:, 0]
+    positions = np.empty_like(windows)
+    positions[:, 0] = windows[:, 0]
     for k in range(gains.shape[0]):
         x = x @ f.T
         x = x + (windows[:, k + 1] - x[:, :3]) @ gains[k].T
-    return x
+        positions[:, k + 1] = x[:, :3]
+    return positions, x
 
 
 def filter_history(

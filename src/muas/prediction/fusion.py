@@ -36,6 +36,7 @@ from muas.prediction.ekf import (
     apply_gains,
     ca_transition,
     filter_gains,
+    filtered_positions,
     kf_gain,
     kf_predict,
     kf_update,
@@ -57,8 +58,13 @@ class EkfLstmPredictor:
     step_rmse: FloatArray | None = None
     """Validation RMSE(t) of the fused forecast; ``None`` uses the fused covariance."""
     name: str = "ekf-lstm"
+    measurement_noise_m: float = 0.0
+    """Known σ of measured histories, m. When > 0 the history is first filtered
+    (Table 1's Q, R = σ²·I) and the LSTM forecasts from the filtered positions:
+    the tracking use of the fusion in front of the forecasting use."""
     _f: FloatArray = field(init=False, repr=False, compare=False)
     _history_gains: FloatArray = field(init=False, repr=False, compare=False)
+    _tracking_gains: FloatArray = field(init=False, repr=False, compare=False)
     _gains: FloatArray = field(init=False, repr=False, compare=False)
     _covariances: FloatArray = field(init=False, repr=False, compare=False)
 
@@ -88,6 +94,8 @@ class EkfLstmPredictor:
             gains[k] = kf_gain(p, MEASUREMENT, r)
             _, p = kf_update(x_dummy, p, np.zeros((1, 3)), MEASUREMENT, r)
             covariances[k] = p[:3, :3]
+        tracking = EkfSettings(measurement_noise=max(self.measurement_noise_m, 1e-3) ** 2)
+        object.__setattr__(self, "_tracking_gains", filter_gains(self.history, f, tracking)[0])
         object.__setattr__(self, "_f", f)
         object.__setattr__(self, "_history_gains", history_gains)
         object.__setattr__(self, "_gains", gains)
@@ -96,7 +104,10 @@ class EkfLstmPredictor:
     def forecast(self, history: FloatArray) -> Forecast:
         windows = check_history(history, self.history, self.name)
         f, gains, covariances = self._f, self._gains, self._covariances
-        x = apply_gains(windows, f, self._history_gains)
+        if self.measurement_noise_m > 0:
+            windows, x = filtered_positions(windows, f, self._tracking_gains)
+        else:
+            x = apply_gains(windows, f, self._history_gains)
         observations = self.network.predict_positions(windows)
         means = np.empty((len(windows), self.horizon, 3))
         for k in range(self.horizon):
