@@ -21,7 +21,7 @@ from muas.risk.tdc import (
     FloatArray,
     RiskEstimate,
     TdcSettings,
-    check_path,
+    check_pair,
     joint,
     orthonormal_basis,
     segment_distance_sq,
@@ -84,10 +84,7 @@ class GaussianReference:
         rng: np.random.Generator,
     ) -> RiskEstimate:
         s = self.settings
-        path_a, rmse_a = check_path(path_a, rmse_a, "own forecast")
-        path_b, rmse_b = check_path(path_b, rmse_b, "intruder forecast")
-        if path_a.ndim == 2:
-            path_a, rmse_a, path_b, rmse_b = path_a[None], rmse_a[None], path_b[None], rmse_b[None]
+        path_a, rmse_a, path_b, rmse_b = check_pair(path_a, rmse_a, path_b, rmse_b)
         p = np.empty((path_a.shape[0], s.joint_steps))
         for start in range(s.joint_steps):
             mean_a, mean_b = _at_levels(path_a, start, s), _at_levels(path_b, start, s)

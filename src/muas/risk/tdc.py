@@ -143,6 +143,23 @@ def check_path(path: FloatArray, rmse: FloatArray, name: str) -> tuple[FloatArra
     return path, rmse
 
 
+def check_pair(
+    path_a: FloatArray, rmse_a: FloatArray, path_b: FloatArray, rmse_b: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Validate own and intruder forecasts; returns them batched as (P, S, 3) and (P, S)."""
+    path_a, rmse_a = check_path(path_a, rmse_a, "own forecast")
+    path_b, rmse_b = check_path(path_b, rmse_b, "intruder forecast")
+    if path_a.ndim == 2:
+        path_a, rmse_a = path_a[None], rmse_a[None]
+    if path_b.ndim == 2:
+        path_b, rmse_b = path_b[None], rmse_b[None]
+    if path_a.shape != path_b.shape:
+        raise MuasInputError(
+            f"own and intruder forecasts differ in shape: {path_a.shape} vs {path_b.shape}"
+        )
+    return path_a, rmse_a, path_b, rmse_b
+
+
 def build_cones(
     path: FloatArray, rmse: FloatArray, start: NDArray[np.int_] | int, settings: TdcSettings
 ) -> Cones:
@@ -348,14 +365,7 @@ class TdcEstimator:
     ) -> RiskEstimate:
         """Risk for pairs: paths (P, S, 3) now + forecast steps, RMSE (P, S); S ≥ k + Tc."""
         s = self.settings
-        path_a, rmse_a = check_path(path_a, rmse_a, "own forecast")
-        path_b, rmse_b = check_path(path_b, rmse_b, "intruder forecast")
-        if path_a.ndim == 2:
-            path_a, rmse_a, path_b, rmse_b = path_a[None], rmse_a[None], path_b[None], rmse_b[None]
-        if path_a.shape != path_b.shape:
-            raise MuasInputError(
-                f"own and intruder forecasts differ in shape: {path_a.shape} vs {path_b.shape}"
-            )
+        path_a, rmse_a, path_b, rmse_b = check_pair(path_a, rmse_a, path_b, rmse_b)
         k, n_pairs = s.joint_steps, path_a.shape[0]
         # Batch (pair, start): cones starting 0..k−1 steps ahead, flattened to (P·k,).
         grid = np.broadcast_to(np.arange(k), (n_pairs, k))
