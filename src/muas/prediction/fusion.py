@@ -103,18 +103,21 @@ class EkfLstmPredictor:
 
     def forecast(self, history: FloatArray) -> Forecast:
         windows = check_history(history, self.history, self.name)
-        f, gains, covariances = self._f, self._gains, self._covariances
         if self.measurement_noise_m > 0:
-            windows, x = filtered_positions(windows, f, self._tracking_gains)
+            windows, x = filtered_positions(windows, self._f, self._tracking_gains)
         else:
-            x = apply_gains(windows, f, self._history_gains)
-        observations = self.network.predict_positions(windows)
-        means = np.empty((len(windows), self.horizon, 3))
+            x = apply_gains(windows, self._f, self._history_gains)
+        return self._fuse(x, self.network.predict_positions(windows))
+
+    def _fuse(self, x: FloatArray, observations: FloatArray) -> Forecast:
+        """Roll the filtered states ``x`` (n, 9) forward, fused with LSTM positions (n, H, 3)."""
+        f, gains, covariances = self._f, self._gains, self._covariances
+        n = len(observations)
+        means = np.empty((n, self.horizon, 3))
         for k in range(self.horizon):
             x = x @ f.T
             x = x + (observations[:, k] - x[:, :3]) @ gains[k].T
             means[:, k] = x[:, :3]
-        n = len(windows)
         if self.step_rmse is not None:
             rmse = np.broadcast_to(self.step_rmse, (n, self.horizon)).copy()
         else:
@@ -141,19 +144,22 @@ def fit_fusion(
     validation ADE of every Q tried.
     """
     base = base or EkfSettings()
-    residual = network.predict_positions(val_history) - val_future
+    observations = network.predict_positions(val_history)  # the same for every Q: once
+    residual = observations - val_future
     pseudo_noise = np.maximum(np.mean(residual**2, axis=0), 1e-4)  # (H, 3)
     scores: dict[float, float] = {}
     best: EkfLstmPredictor | None = None
+    best_fused = observations
     for q in grid:
         candidate = EkfLstmPredictor(network, pseudo_noise, replace(base, process_noise=q))
-        ade = error_metrics(candidate.forecast(val_history).mean, val_future).ade
+        state = apply_gains(val_history, candidate._f, candidate._history_gains)
+        fused_mean = candidate._fuse(state, observations).mean
+        ade = error_metrics(fused_mean, val_future).ade
         scores[q] = ade
         if best is None or ade < scores[best.ekf.process_noise]:
-            best = candidate
+            best, best_fused = candidate, fused_mean
     assert best is not None  # the grid is not empty
-    fused = best.forecast(val_history).mean
-    step_rmse = np.sqrt(np.mean((fused - val_future) ** 2, axis=(0, 2)))
+    step_rmse = np.sqrt(np.mean((best_fused - val_future) ** 2, axis=(0, 2)))
     return replace(best, step_rmse=step_rmse), scores
 
 
