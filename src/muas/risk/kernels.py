@@ -25,10 +25,13 @@ def _place(
     radius: NDArray[np.float64],
     basis: NDArray[np.float64],
     xi: NDArray[np.float64],
+    needed: NDArray[np.bool_],
     out: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
     levels = radius.shape[0]
     for i in range(levels):
+        if not needed[i]:
+            continue  # no candidate pair uses this level: skip its transcendentals
         along = length * (i + 1) / levels
         rho = radius[i] * math.sqrt(xi[i, 0])
         cos = math.cos(2.0 * math.pi * xi[i, 1])
@@ -73,8 +76,10 @@ def cone_conflicts(
     pairs_i = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
     pairs_j = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
     counts = np.zeros(n_batch, dtype=np.int64)
-    points_a = np.empty((n_levels, 3))
-    points_b = np.empty((n_levels, 3))
+    needed_a = np.zeros((n_batch, n_levels), dtype=np.bool_)
+    needed_b = np.zeros((n_batch, n_levels), dtype=np.bool_)
+    points_a = np.zeros((n_levels, 3))
+    points_b = np.zeros((n_levels, 3))
     for b in range(n_batch):
         for i in range(n_levels):
             for j in range(n_levels):
@@ -82,11 +87,37 @@ def cone_conflicts(
                     pairs_i[b, counts[b]] = i
                     pairs_j[b, counts[b]] = j
                     counts[b] += 1
+                    needed_a[b, i] = True
+                    needed_b[b, j] = True
+        if aligned:
+            # A segment ending at level i also starts at level i - 1.
+            for i in range(n_levels - 1, 0, -1):
+                if needed_a[b, i]:
+                    needed_a[b, i - 1] = True
+                    needed_b[b, i - 1] = True
     for flat in range(n_batch * n_trials):
         b = flat // n_trials
         t = flat % n_trials
-        _place(vertex_a[b], axis_a[b], length_a[b], radius_a[b], basis_a[b], xi_a[b, t], points_a)
-        _place(vertex_b[b], axis_b[b], length_b[b], radius_b[b], basis_b[b], xi_b[b, t], points_b)
+        _place(
+            vertex_a[b],
+            axis_a[b],
+            length_a[b],
+            radius_a[b],
+            basis_a[b],
+            xi_a[b, t],
+            needed_a[b],
+            points_a,
+        )
+        _place(
+            vertex_b[b],
+            axis_b[b],
+            length_b[b],
+            radius_b[b],
+            basis_b[b],
+            xi_b[b, t],
+            needed_b[b],
+            points_b,
+        )
         if aligned:
             out[b, t] = _segments_conflict(
                 vertex_a[b], vertex_b[b], points_a, points_b, candidates[b], limit_sq

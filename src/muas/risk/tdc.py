@@ -274,8 +274,8 @@ def conflict_probability(
     todo = possible.any(axis=(1, 2)) & ~certain
     if not todo.any():
         return p
-    shape = (int(todo.sum()), settings.trials, a.radius.shape[-1], 2)
-    xi_a, xi_b = rng.random(shape), rng.random(shape)
+    shape = (2, int(todo.sum()), settings.trials, a.radius.shape[-1], 2)
+    xi_a, xi_b = rng.random(shape)  # one draw for both cones: half the call overhead
     hit = cone_conflicts(
         *_arrays(_select(a, todo)),
         xi_a,
@@ -336,6 +336,7 @@ def _per_start(values: FloatArray, starts: int) -> FloatArray:
 
 
 def _select(cones: Cones, mask: NDArray[np.bool_]) -> Cones:
+    """Entries of ``mask`` (over the leading axes), flattened to one batch axis."""
     return Cones(
         cones.vertex[mask],
         cones.axis[mask],
@@ -369,10 +370,16 @@ class TdcEstimator:
         k, n_pairs = s.joint_steps, path_a.shape[0]
         # Batch (pair, start): cones starting 0..k−1 steps ahead, flattened to (P·k,).
         grid = np.broadcast_to(np.arange(k), (n_pairs, k))
-        cones_a = build_cones(_per_start(path_a, k), _per_start(rmse_a, k), grid, s)
-        cones_b = build_cones(_per_start(path_b, k), _per_start(rmse_b, k), grid, s)
-        flat_a = _select(cones_a, np.ones((n_pairs, k), dtype=bool))
-        flat_b = _select(cones_b, np.ones((n_pairs, k), dtype=bool))
+        # Both aircraft's cones in one call (the cost is numpy's per-call overhead).
+        both = build_cones(
+            _per_start(np.concatenate([path_a, path_b]), k),
+            _per_start(np.concatenate([rmse_a, rmse_b]), k),
+            np.concatenate([grid, grid]),
+            s,
+        )
+        own_rows = np.repeat(np.arange(2 * n_pairs) < n_pairs, k).reshape(2 * n_pairs, k)
+        flat_a = _select(both, own_rows)
+        flat_b = _select(both, ~own_rows)
         p = conflict_probability(flat_a, flat_b, s, rng).reshape(n_pairs, k)
         se = standard_error(p, s.trials)
         total, se_total = joint(p, se)
