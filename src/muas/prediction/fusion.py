@@ -67,6 +67,8 @@ class EkfLstmPredictor:
     _tracking_gains: FloatArray = field(init=False, repr=False, compare=False)
     _gains: FloatArray = field(init=False, repr=False, compare=False)
     _covariances: FloatArray = field(init=False, repr=False, compare=False)
+    _from_state: FloatArray = field(init=False, repr=False, compare=False)
+    _from_observations: FloatArray = field(init=False, repr=False, compare=False)
 
     @property
     def history(self) -> int:
@@ -100,6 +102,26 @@ class EkfLstmPredictor:
         object.__setattr__(self, "_history_gains", history_gains)
         object.__setattr__(self, "_gains", gains)
         object.__setattr__(self, "_covariances", covariances)
+        # The fused rollout x_k = (I − K_k H) F x_{k−1} + K_k z_k is linear in the
+        # start state and the LSTM positions: unroll it once into matrices.
+        from_state = np.empty((self.horizon, 3, STATE_SIZE))
+        from_observations = np.zeros((self.horizon, self.horizon, 3, 3))
+        phi = np.eye(STATE_SIZE)
+        psi = np.zeros((self.horizon, STATE_SIZE, 3))
+        for k in range(self.horizon):
+            step = (np.eye(STATE_SIZE) - gains[k] @ MEASUREMENT) @ f
+            phi = step @ phi
+            psi = np.einsum("ab,jbc->jac", step, psi)
+            psi[k] = gains[k]
+            from_state[k] = phi[:3]
+            from_observations[k] = psi[:, :3]
+        # As two plain matrix products: state (9, 3H) and observations (3H, 3H).
+        state_matrix = from_state.transpose(2, 0, 1).reshape(STATE_SIZE, -1)
+        observation_matrix = from_observations.transpose(1, 3, 0, 2).reshape(
+            3 * self.horizon, 3 * self.horizon
+        )
+        object.__setattr__(self, "_from_state", state_matrix)
+        object.__setattr__(self, "_from_observations", observation_matrix)
 
     def forecast(self, history: FloatArray) -> Forecast:
         windows = check_history(history, self.history, self.name)
@@ -111,13 +133,10 @@ class EkfLstmPredictor:
 
     def _fuse(self, x: FloatArray, observations: FloatArray) -> Forecast:
         """Roll the filtered states ``x`` (n, 9) forward, fused with LSTM positions (n, H, 3)."""
-        f, gains, covariances = self._f, self._gains, self._covariances
+        covariances = self._covariances
         n = len(observations)
-        means = np.empty((n, self.horizon, 3))
-        for k in range(self.horizon):
-            x = x @ f.T
-            x = x + (observations[:, k] - x[:, :3]) @ gains[k].T
-            means[:, k] = x[:, :3]
+        flat = x @ self._from_state + observations.reshape(n, -1) @ self._from_observations
+        means = flat.reshape(n, self.horizon, 3)
         if self.step_rmse is not None:
             rmse = np.broadcast_to(self.step_rmse, (n, self.horizon)).copy()
         else:
