@@ -15,7 +15,11 @@ from muas.errors import MuasInputError
 
 @click.command("bench")
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="Write results as JSON.")
-@click.option("--only", multiple=True, help="Run cases whose names start with PREFIX (repeatable).")
+@click.option(
+    "--only",
+    multiple=True,
+    help="Run cases whose names start with PREFIX (repeatable, or comma-separated).",
+)
 @click.option("--quick", is_flag=True, help="Small sizes and few repeats: a smoke run.")
 @click.option("--list", "list_only", is_flag=True, help="List the case names and exit.")
 def bench(out: Path | None, only: tuple[str, ...], quick: bool, list_only: bool) -> None:
@@ -29,6 +33,7 @@ def bench(out: Path | None, only: tuple[str, ...], quick: bool, list_only: bool)
     Example:
       muas bench --only data. --out bench.json
     """
+    only = tuple(p.strip() for item in only for p in item.split(",") if p.strip())
     cases = select_cases(all_cases(), only)
     if list_only:
         click.echo("\n".join(c.name for c in all_cases()))

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from muas.data.table import TrajectoryTable
@@ -21,7 +21,7 @@ from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
 from muas.prediction.calibration import calibrate
 from muas.prediction.ekf import KalmanPredictor
-from muas.prediction.fusion import EkfLstmPredictor, fit_fusion
+from muas.prediction.fusion import fit_fusion
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, OutputMode
 from muas.prediction.representation import RepresentationName
@@ -205,8 +205,3 @@ def train_models(
         bundle.fusion_scores = scores
         log.info("ekf-lstm: chose Q = %g·I on validation ADE", fused.ekf.process_noise)
     return bundle
-
-
-def with_fusion(bundle: ModelBundle, fused: EkfLstmPredictor) -> ModelBundle:
-    """A copy of ``bundle`` with another fusion (for experiments)."""
-    return replace(bundle, predictors={**bundle.predictors, "ekf-lstm": fused})
