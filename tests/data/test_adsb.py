@@ -168,6 +168,18 @@ def test_coarse_feed_hint(adsb_dir: Path) -> None:
         import_state_vectors([adsb_dir / "ajaccio.json.gz"], settings)
 
 
+@pytest.mark.parametrize("zone", ["UTC", None])
+def test_arrow_timestamps_as_traffic_holds_them(zone: str | None) -> None:
+    # traffic's Flight.data stores timestamp[ns, tz=UTC][pyarrow].
+    import pyarrow as pa
+
+    stamps = pd.Series(pd.to_datetime([1.7e9, 1.7e9 + 1], unit="s", utc=True))
+    if zone is None:
+        stamps = stamps.dt.tz_localize(None)
+    arrow = stamps.astype(pd.ArrowDtype(pa.timestamp("ns", tz=zone)))
+    np.testing.assert_allclose(epoch_seconds(arrow), [1.7e9, 1.7e9 + 1])
+
+
 def test_epoch_seconds_units() -> None:
     seconds = pd.Series([1.7e9, 1.7e9 + 1])
     for scale in (1, 1e3, 1e6, 1e9):

@@ -45,6 +45,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 from numpy.typing import NDArray
 
 from muas.data.geo import GeodeticOrigin, geodetic_to_enu
@@ -222,6 +223,18 @@ def epoch_seconds(values: pd.Series) -> NDArray[np.float64]:
     Numbers are read as seconds, or milliseconds / microseconds / nanoseconds
     when their size says so; text and date-times are parsed as UTC.
     """
+    if isinstance(values.dtype, pd.ArrowDtype) and pa.types.is_timestamp(
+        values.dtype.pyarrow_dtype
+    ):
+        # traffic's Flight.data holds timestamp[ns, tz=UTC][pyarrow], which
+        # pandas' datetime checks do not recognise.
+        arrow_type = values.dtype.pyarrow_dtype
+        target: Any = (
+            pd.DatetimeTZDtype(arrow_type.unit, arrow_type.tz)
+            if arrow_type.tz
+            else np.dtype(f"datetime64[{arrow_type.unit}]")
+        )
+        values = values.astype(target)
     if pd.api.types.is_datetime64_any_dtype(values):
         stamps = pd.to_datetime(values, utc=True)
         return _datetimes_to_seconds(stamps)
