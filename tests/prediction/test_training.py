@@ -79,6 +79,7 @@ def test_save_and_load_give_identical_forecasts(
         np.testing.assert_allclose(after.mean, before.mean, rtol=1e-6, err_msg=name)
         np.testing.assert_allclose(after.rmse, before.rmse, rtol=1e-6, err_msg=name)
     assert loaded.split == small_bundle.split
+    assert loaded.train_settings == small_bundle.train_settings
 
 
 def test_bad_model_directories(tmp_path: Path, saved_bundle: Path) -> None:

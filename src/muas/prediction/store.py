@@ -148,6 +148,10 @@ def load_bundle(directory: str | Path) -> ModelBundle:
         except (RuntimeError, OSError, ValueError) as exc:
             raise ModelDirError(f"{directory}: {name}.pt does not fit its config: {exc}") from exc
         net.eval()
+        if spec.get("train"):
+            stored = dict(spec["train"])
+            stored["network"] = NetworkSettings(**stored["network"])
+            train_settings[name] = TrainSettings(**stored)
         predictors[name] = NeuralPredictor(
             net=net,
             representation=representation_from_dict(spec["representation"]),
