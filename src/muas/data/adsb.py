@@ -36,7 +36,6 @@ from __future__ import annotations
 import gzip
 import json
 import math
-import zlib
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -181,9 +180,7 @@ def read_state_vectors(path: str | Path) -> pd.DataFrame:
             )
     except AdsbInputError:
         raise
-    except (OSError, EOFError, zlib.error, UnicodeDecodeError, ValueError) as exc:
-        raise AdsbInputError(f"{path}: cannot read: {exc}") from exc
-    except Exception as exc:  # pyarrow raises its own exception types on corrupt files
+    except Exception as exc:  # truncated gzip, bad JSON/CSV, pyarrow's own types on corrupt files
         raise AdsbInputError(f"{path}: cannot read: {exc}") from exc
     return frame
 

@@ -300,10 +300,7 @@ def read_table(path: str | Path) -> TrajectoryTable:
                 origin, metadata = _from_document(json.loads(sidecar.read_text()), str(sidecar))
     except TableError:
         raise
-    except (OSError, ValueError, pd.errors.ParserError) as exc:
-        # pyarrow's ArrowInvalid and json's JSONDecodeError are ValueErrors.
-        raise TableError(f"{path}: cannot read as {fmt}: {exc}") from exc
-    except Exception as exc:  # pyarrow raises its own types for corrupt files
+    except Exception as exc:  # OSError, parser errors, and pyarrow's own types on corrupt files
         raise TableError(f"{path}: cannot read as {fmt}: {exc}") from exc
     return TrajectoryTable.from_frame(frame, origin, metadata, source=str(path))
 

@@ -65,7 +65,6 @@ class EkfLstmPredictor:
     _f: FloatArray = field(init=False, repr=False, compare=False)
     _history_gains: FloatArray = field(init=False, repr=False, compare=False)
     _tracking_gains: FloatArray = field(init=False, repr=False, compare=False)
-    _gains: FloatArray = field(init=False, repr=False, compare=False)
     _covariances: FloatArray = field(init=False, repr=False, compare=False)
     _from_state: FloatArray = field(init=False, repr=False, compare=False)
     _from_observations: FloatArray = field(init=False, repr=False, compare=False)
@@ -100,7 +99,6 @@ class EkfLstmPredictor:
         object.__setattr__(self, "_tracking_gains", filter_gains(self.history, f, tracking)[0])
         object.__setattr__(self, "_f", f)
         object.__setattr__(self, "_history_gains", history_gains)
-        object.__setattr__(self, "_gains", gains)
         object.__setattr__(self, "_covariances", covariances)
         # The fused rollout x_k = (I − K_k H) F x_{k−1} + K_k z_k is linear in the
         # start state and the LSTM positions: unroll it once into matrices.

@@ -201,13 +201,11 @@ def build_cones(
 def sample_cones(cones: Cones, trials: int, rng: np.random.Generator) -> FloatArray:
     """Axially stratified samples: (..., trials, N, 3), one point per level per trial."""
     shape = (*cones.length.shape, trials, cones.radius.shape[-1])
-    levels = cones.radius.shape[-1]
     xi1 = rng.random(shape)
     xi2 = rng.random(shape)
     rho = cones.radius[..., None, :] * np.sqrt(xi1)
     phi = 2.0 * np.pi * xi2
-    axial = cones.length[..., None, None] * (np.arange(1, levels + 1) / levels)  # (..., 1, N)
-    centre = cones.vertex[..., None, None, :] + axial[..., None] * cones.axis[..., None, None, :]
+    centre = level_centres(cones)[..., None, :, :]  # (..., 1, N, 3)
     e1 = cones.basis[..., None, None, 0, :]
     e2 = cones.basis[..., None, None, 1, :]
     points: FloatArray = (
