@@ -205,6 +205,38 @@ def _tdc_case(name: str, joint_steps: int, n_pairs: int, rule: str) -> BenchCase
     return BenchCase(name, setup, repeats=50, quick_repeats=5, warmup=3)
 
 
+def _control_case(method: str, solver: str, encounter: str) -> BenchCase:
+    def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+        from muas.control import DEFAULT, make_controller
+        from muas.control.scenarios import fly, standard_encounter
+
+        controller = make_controller(method, solver, DEFAULT)
+        scenario = standard_encounter(encounter)
+        fallbacks: list[int] = []
+
+        def operation() -> object:
+            flown = fly(controller, scenario)
+            fallbacks.append(flown.results[-1].fallbacks)
+            return flown.solve_times_s
+
+        return operation, {
+            "preset": "default",
+            "horizon": DEFAULT.horizon,
+            "encounter": encounter,
+            "steps_per_run": round(scenario.duration_s / DEFAULT.dt_s),
+            "fallbacks_per_run": fallbacks,
+        }
+
+    return BenchCase(
+        f"control.{method}.{solver}.{encounter}",
+        setup,
+        repeats=3,
+        quick_repeats=1,
+        warmup=0,
+        self_timed=True,
+    )
+
+
 def all_cases() -> list[BenchCase]:
     """Every benchmark case muas has, in pipeline order."""
     return [
@@ -225,4 +257,10 @@ def all_cases() -> list[BenchCase]:
         _tdc_case("risk.tdc.step.100", 1, 100, "any-pair"),
         _tdc_case("risk.tdc-aligned.step", 1, 1, "time-aligned"),
         _tdc_case("risk.tdc-aligned.joint", 10, 1, "time-aligned"),
+        *[
+            _control_case(method, solver, encounter)
+            for method in ("mpc", "vo-mpc")
+            for solver in ("osqp", "ipopt")
+            for encounter in ("head-on", "crossing")
+        ],
     ]

@@ -31,6 +31,10 @@ class BenchCase:
     """Timed runs with ``--quick``."""
     warmup: int = 2
     """Untimed runs first (caches, JIT, lazy imports)."""
+    self_timed: bool = False
+    """The operation times its own steps and returns their durations (s) as an
+    array; the statistics are over every step of every run (controllers time
+    each solve of an encounter this way)."""
 
 
 @dataclass(frozen=True)
@@ -64,24 +68,29 @@ def time_case(case: BenchCase, quick: bool = False) -> BenchResult:
         operation()
     repeats = case.quick_repeats if quick else case.repeats
     samples = np.empty(repeats)
+    steps: list[np.ndarray] = []
     gc_was_enabled = gc.isenabled()
     gc.collect()
     gc.disable()  # a collection inside one sample would be noise, not the operation's cost
     try:
         for i in range(repeats):
             start = time.perf_counter()
-            operation()
+            returned = operation()
             samples[i] = time.perf_counter() - start
+            if case.self_timed:
+                steps.append(np.asarray(returned, dtype=float).ravel())
     finally:
         if gc_was_enabled:
             gc.enable()
+    if case.self_timed:
+        samples = np.concatenate(steps)
     return BenchResult(
         name=case.name,
         median_s=float(np.median(samples)),
         p95_s=float(np.percentile(samples, 95)),
         max_s=float(samples.max()),
         min_s=float(samples.min()),
-        n=repeats,
+        n=len(samples),
         params=dict(params),
     )
 

@@ -1,1 +1,68 @@
-"""Avoidance controllers (paper §2.3)."""
+"""Avoidance controllers (paper §2.3; SPEC §6).
+
+Public API::
+
+    from muas.control import make_controller, uav_preset, ControlProblem
+    controller = make_controller("vo-mpc", "osqp", uav_preset("default"))
+    problem = ControlProblem(state, reference, intruder_positions, W, vo_active=True)
+    result = controller.solve(problem)
+"""
+
+from __future__ import annotations
+
+from muas.control.base import (
+    AvoidanceSettings,
+    Controller,
+    ControlProblem,
+    ControlResult,
+    PlanningController,
+    escape_control,
+    rollout,
+)
+from muas.control.model import DEFAULT, PAPER, PRESETS, UavModel, step_state, uav_preset
+from muas.errors import MuasInputError
+
+METHODS = ("mpc", "vo-mpc")
+SOLVERS = ("osqp", "ipopt")
+
+
+def make_controller(
+    method: str,
+    solver: str = "osqp",
+    model: UavModel = DEFAULT,
+    settings: AvoidanceSettings | None = None,
+) -> PlanningController:
+    """``mpc`` or ``vo-mpc`` with ``osqp`` (default, fast) or ``ipopt`` (the paper's reference)."""
+    if method not in METHODS:
+        raise MuasInputError(f"unknown controller {method!r} (choose from {', '.join(METHODS)})")
+    vo = method == "vo-mpc"
+    if solver == "osqp":
+        from muas.control.qp import OsqpController
+
+        return OsqpController(model, settings, vo=vo)
+    if solver == "ipopt":
+        # CasADi is imported only when the reference solver is asked for.
+        from muas.control.nlp import IpoptController
+
+        return IpoptController(model, settings, vo=vo)
+    raise MuasInputError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
+
+
+__all__ = [
+    "DEFAULT",
+    "METHODS",
+    "PAPER",
+    "PRESETS",
+    "SOLVERS",
+    "AvoidanceSettings",
+    "ControlProblem",
+    "ControlResult",
+    "Controller",
+    "PlanningController",
+    "UavModel",
+    "escape_control",
+    "make_controller",
+    "rollout",
+    "step_state",
+    "uav_preset",
+]

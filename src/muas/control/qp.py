@@ -1,0 +1,250 @@
+"""MPC and VO-MPC as a sparse QP solved by OSQP (the default solver).
+
+Variables z = [u_0..u_{N−1}, x_1..x_N, s_dist (N), s_vo (N)]. The matrices are
+built once with a fixed sparsity pattern; each step only the vectors and the
+linearised rows' coefficients are updated (``Ax``), and the solver is warm
+started from the previous plan shifted by one step. Positions are expressed
+relative to the UAV's current position, which keeps the problem well scaled
+wherever the encounter happens. Separation rows are soft with an exact (L1)
+penalty large enough that the solver only gives separation away when no
+feasible plan exists, which keeps the QP feasible and well conditioned when
+a constraint cannot be met in time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from muas.control.base import AvoidanceSettings, ControlProblem, PlanningController
+from muas.control.geometry import FloatArray
+from muas.control.linearise import constraint_rows
+from muas.control.model import OCTAGON_FACE, UavModel, transition
+
+_INF = 1e30
+_SOLVED = 1
+
+
+def _bound(value: float) -> float:
+    return _INF if not math.isfinite(value) else value
+
+
+class OsqpController(PlanningController):
+    """MPC (``vo=False``) or VO-MPC (``vo=True``) with OSQP; implements :class:`Controller`."""
+
+    solver = "osqp"
+
+    def __init__(
+        self,
+        model: UavModel,
+        settings: AvoidanceSettings | None = None,
+        vo: bool = False,
+        eps: float = 1e-4,
+        max_iter: int = 4000,
+    ) -> None:
+        super().__init__(model, settings or AvoidanceSettings(), vo)
+        self.eps = eps
+        self.max_iter = max_iter
+        self._build()
+
+    def reset(self) -> None:
+        """Forget the plan and restart OSQP (its duals and ρ), so runs repeat exactly."""
+        super().reset()
+        self._setup_solver()
+
+    # -- layout ----------------------------------------------------------------
+    def _u(self, k: int) -> int:
+        return 3 * k
+
+    def _x(self, k: int) -> int:
+        """Column of x_k, k = 1..N."""
+        return 3 * self._n + 6 * (k - 1)
+
+    def _build(self) -> None:
+        m, s = self._model, self.settings
+        n = self._n = m.horizon
+        n_var = self._n_var = 11 * n
+        scale = m.position_weight if m.position_weight > 0 else 1.0
+        weights = np.array([m.position_weight] * 3 + [m.velocity_weight] * 2)
+        weights = np.append(weights, m.velocity_weight + m.vertical_weight) / scale
+        self._state_weights = weights
+        diag = np.zeros(n_var)
+        diag[: 3 * n] = 2 * m.control_weight / scale
+        diag[3 * n : 9 * n] = np.tile(2 * weights, n)
+        diag[9 * n :] = 2 * s.slack_quadratic
+        p_mat = sp.diags(diag, format="csc")
+
+        a_mat, b_mat = transition(m.dt_s)
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
+        self._lower: list[float] = []
+        self._upper: list[float] = []
+
+        def entry(row: int, col: int, value: float) -> int:
+            rows.append(row)
+            cols.append(col)
+            vals.append(value)
+            return len(vals) - 1
+
+        def new_row(lower: float, upper: float) -> int:
+            self._lower.append(lower)
+            self._upper.append(upper)
+            return len(self._lower) - 1
+
+        # Dynamics: x_{k+1} − A x_k − B u_k = 0 (x_0 enters the bounds).
+        self._dyn_rows = []
+        for k in range(n):
+            for i in range(6):
+                r = new_row(0.0, 0.0)
+                self._dyn_rows.append(r)
+                entry(r, self._x(k + 1) + i, 1.0)
+                for j in range(3):
+                    if b_mat[i, j] != 0:
+                        entry(r, self._u(k) + j, -b_mat[i, j])
+                if k > 0:
+                    for j in range(6):
+                        if a_mat[i, j] != 0:
+                            entry(r, self._x(k) + j, -a_mat[i, j])
+        # Acceleration: per-axis box, horizontal octagon inside the disk.
+        face_a = _bound(m.max_accel_horizontal_mps2 * OCTAGON_FACE)
+        axis_a = min(m.max_accel_axis_mps2, face_a)
+        diag_v = 1 / math.sqrt(2)
+        for k in range(n):
+            for j, limit in enumerate((axis_a, axis_a, m.max_accel_vertical_mps2)):
+                entry(new_row(-limit, limit), self._u(k) + j, 1.0)
+            for sign in (1.0, -1.0):
+                r = new_row(-face_a, face_a)
+                entry(r, self._u(k), diag_v)
+                entry(r, self._u(k) + 1, sign * diag_v)
+        # Velocity: octagon below the top speed, vertical bounds, linearised minimum speed.
+        face_v = _bound(m.max_speed_mps * OCTAGON_FACE)
+        self._speed_entries: list[tuple[int, int]] = []
+        self._speed_rows = []
+        for k in range(1, n + 1):
+            vx = self._x(k) + 3
+            entry(new_row(-face_v, face_v), vx, 1.0)
+            entry(new_row(-face_v, face_v), vx + 1, 1.0)
+            for sign in (1.0, -1.0):
+                r = new_row(-face_v, face_v)
+                entry(r, vx, diag_v)
+                entry(r, vx + 1, sign * diag_v)
+            entry(new_row(-_bound(m.max_descent_mps), _bound(m.max_climb_mps)), vx + 2, 1.0)
+            r = new_row(m.min_speed_mps if m.min_speed_mps > 0 else -_INF, _INF)
+            self._speed_rows.append(r)
+            self._speed_entries.append((entry(r, vx, 1.0), entry(r, vx + 1, 0.0)))
+        # Separation: n_kᵀ p_k + s_k ≥ rhs; VO: m_kᵀ v_k + s'_k ≥ rhs'; slacks ≥ 0.
+        self._dist_rows, self._vo_rows = [], []
+        self._dist_entries: list[list[int]] = []
+        self._vo_entries: list[list[int]] = []
+        for k in range(1, n + 1):
+            r = new_row(-_INF, _INF)
+            self._dist_rows.append(r)
+            self._dist_entries.append([entry(r, self._x(k) + j, 1.0) for j in range(3)])
+            entry(r, 9 * n + k - 1, 1.0)
+            r = new_row(-_INF, _INF)
+            self._vo_rows.append(r)
+            self._vo_entries.append([entry(r, self._x(k) + 3 + j, 1.0) for j in range(3)])
+            entry(r, 10 * n + k - 1, 1.0)
+        for col in range(9 * n, 11 * n):
+            entry(new_row(0.0, _INF), col, 1.0)
+
+        n_rows = len(self._lower)
+        # Map each entry to its slot in the CSC data array, so that Ax updates in place.
+        ids = np.arange(1, len(vals) + 1, dtype=float)
+        pattern = sp.csc_matrix((ids, (rows, cols)), shape=(n_rows, n_var))
+        pattern.sort_indices()
+        slot = np.empty(len(vals), dtype=int)
+        slot[pattern.data.astype(int) - 1] = np.arange(len(vals))
+        self._slot = slot
+        self._values = np.asarray(vals, dtype=float)
+        a_csc = pattern.copy()
+        a_csc.data = self._values[pattern.data.astype(int) - 1]
+        self._ids = pattern.data.astype(int) - 1
+        self._lower_base = np.asarray(self._lower)
+        self._upper_base = np.asarray(self._upper)
+        self._a_mat, self._b_mat = a_mat, b_mat
+        self._speed_slots = np.array(self._speed_entries)
+        self._dist_slots = np.array(self._dist_entries)
+        self._vo_slots = np.array(self._vo_entries)
+        self._dyn_first = np.array(self._dyn_rows[:6])
+        self._dist_index = np.array(self._dist_rows)
+        self._vo_index = np.array(self._vo_rows)
+        self._q_base = np.zeros(n_var)
+        self._q_base[9 * n :] = s.slack_linear
+        self._p_mat, self._a_csc = p_mat, a_csc
+        self._setup_solver()
+
+    def _setup_solver(self) -> None:
+        self._solver = osqp.OSQP()
+        # Copies: OSQP's setup keeps and scales the arrays it is given.
+        self._solver.setup(
+            self._p_mat.copy(),
+            self._q_base.copy(),
+            self._a_csc.copy(),
+            self._lower_base.copy(),
+            self._upper_base.copy(),
+            eps_abs=self.eps,
+            eps_rel=self.eps,
+            max_iter=self.max_iter,
+            polishing=False,
+            check_termination=5,
+            # A fixed ρ-update interval: OSQP's default (0) times itself, which
+            # makes the iterates, and so campaigns, depend on the machine's speed.
+            adaptive_rho_interval=25,
+            warm_starting=True,
+            verbose=False,
+        )
+
+    # -- one step --------------------------------------------------------------
+    def _optimise(
+        self, problem: ControlProblem, guess_states: FloatArray, guess_controls: FloatArray
+    ) -> tuple[FloatArray, FloatArray, str, int, bool]:
+        n = self._n
+        origin = np.concatenate([problem.state[:3], np.zeros(3)])
+        state = problem.state - origin
+        reference = problem.reference - origin
+        guess = guess_states - origin
+        intruder = None
+        if problem.intruder_positions is not None:
+            intruder = problem.intruder_positions - problem.state[:3]
+        local = ControlProblem(
+            state, reference, intruder, problem.velocity_covariance, problem.vo_active
+        )
+        rows = constraint_rows(local, guess, self._model, self.settings, self.vo)
+
+        q = self._q_base.copy()
+        q[3 * n : 9 * n] = -2 * (reference[1:] * self._state_weights).ravel()
+        lower = self._lower_base.copy()
+        upper = self._upper_base.copy()
+        first = self._a_mat @ state
+        lower[self._dyn_first] = upper[self._dyn_first] = first
+        values = self._values.copy()
+        values[self._speed_slots] = rows.speed_direction[:, :2]
+        values[self._dist_slots] = rows.distance_normal
+        values[self._vo_slots] = rows.vo_normal
+        lower[self._dist_index] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
+        lower[self._vo_index] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
+        self._solver.update(q=q, l=lower, u=upper, Ax=values[self._ids])
+        warm = np.zeros(self._n_var)
+        warm[: 3 * n] = guess_controls.ravel()
+        warm[3 * n : 9 * n] = guess[1:].ravel()
+        self._solver.warm_start(x=warm)
+        result = self._solver.solve(raise_error=False)
+        ok = result.info.status_val == _SOLVED
+        if not ok:
+            return (
+                guess_states,
+                guess_controls,
+                str(result.info.status),
+                int(result.info.iter),
+                False,
+            )
+        z = np.asarray(result.x)
+        controls = z[: 3 * n].reshape(n, 3)
+        states = np.vstack([state, z[3 * n : 9 * n].reshape(n, 6)])
+        self.last_violation = rows.violation(states)
+        return states + origin, controls, "solved", int(result.info.iter), True

@@ -1,0 +1,250 @@
+"""Avoidance controllers: one conformance test for all, then what each must keep."""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from muas.control import (
+    DEFAULT,
+    PAPER,
+    AvoidanceSettings,
+    Controller,
+    ControlProblem,
+    make_controller,
+    rollout,
+    uav_preset,
+)
+from muas.control.geometry import lemma1_margin, outside_cone, vo_rows
+from muas.control.model import UavModel, saturate_control, step_state
+from muas.control.scenarios import FlownEncounter, KinematicIntruder, fly, standard_encounter
+from muas.errors import MuasInputError
+
+ALL = [(m, s) for m in ("mpc", "vo-mpc") for s in ("osqp", "ipopt")]
+ENCOUNTERS = ("head-on", "crossing", "overtaking", "turning")
+D_MIN = AvoidanceSettings().d_min_m
+
+
+def _reference(position: np.ndarray, velocity: np.ndarray, model: UavModel) -> np.ndarray:
+    t = np.arange(model.horizon + 1) * model.dt_s
+    return np.column_stack([position + t[:, None] * velocity, np.tile(velocity, (len(t), 1))])
+
+
+def _within_limits(accel: np.ndarray, model: UavModel, tol: float = 1e-6) -> bool:
+    return bool(np.allclose(saturate_control(accel, model), accel, atol=tol))
+
+
+@cache
+def _flown(method: str, solver: str, preset: str, encounter: str) -> FlownEncounter:
+    controller = make_controller(method, solver, uav_preset(preset))
+    return fly(controller, standard_encounter(encounter))
+
+
+@pytest.mark.parametrize(("method", "solver"), ALL)
+def test_every_controller_honours_the_contract(method: str, solver: str) -> None:
+    model = DEFAULT
+    controller = make_controller(method, solver, model)
+    assert isinstance(controller, Controller)
+    assert controller.name == f"{method}/{solver}"
+    # Off the reference by 10 m to the side: the controller steers back within its limits.
+    state = np.array([0.0, 10.0, 300.0, 20.0, 0.0, 0.0])
+    reference = _reference(np.array([0.0, 0.0, 300.0]), np.array([20.0, 0.0, 0.0]), model)
+    result = controller.solve(ControlProblem(state, reference))
+    assert result.status == "optimal"
+    assert result.plan_states.shape == (model.horizon + 1, 6)
+    assert result.plan_controls.shape == (model.horizon, 3)
+    assert _within_limits(result.accel, model, 1e-3)
+    assert result.accel[1] < -1.0  # towards y = 0
+    # The plan obeys the double integrator it was planned with.
+    np.testing.assert_allclose(
+        rollout(state, result.plan_controls, model), result.plan_states, atol=1e-3
+    )
+    assert math.isinf(result.min_planned_distance_m)
+    # Wrong shapes are refused with the field's name; solver trouble never raises.
+    with pytest.raises(MuasInputError, match="reference"):
+        controller.solve(ControlProblem(state, reference[:-1]))
+    controller.force_failure = True
+    failed = controller.solve(ControlProblem(state, reference))
+    assert failed.fallback
+    assert failed.fallbacks == 1
+    assert _within_limits(failed.accel, model)
+    controller.reset()
+    controller.force_failure = False
+    assert controller.solve(ControlProblem(state, reference)).fallbacks == 0
+
+
+@pytest.mark.parametrize("encounter", ENCOUNTERS)
+@pytest.mark.parametrize("solver", ["osqp", "ipopt"])
+def test_vo_mpc_keeps_d_min_with_the_small_uav(solver: str, encounter: str) -> None:
+    flown = _flown("vo-mpc", solver, "default", encounter)
+    assert flown.separation_m.min() >= D_MIN - 0.1
+    # ADMM may hit its iteration limit on a switching step; the shifted plan covers it.
+    assert flown.results[-1].fallbacks <= 0.05 * len(flown.results)
+
+
+@pytest.mark.parametrize("encounter", ENCOUNTERS)
+def test_mpc_keeps_d_min_with_the_papers_accelerations(encounter: str) -> None:
+    flown = _flown("mpc", "osqp", "paper", encounter)
+    assert flown.separation_m.min() >= D_MIN - 0.1
+
+
+def test_plain_mpc_with_a_2_s_horizon_is_too_late_for_the_small_uav() -> None:
+    # The measured reason for VO-MPC: 2 s ahead of a 70 m/s closure, 5 m/s² moves 10 m.
+    flown = _flown("mpc", "osqp", "default", "head-on")
+    assert flown.separation_m.min() < D_MIN - 5
+    longer = fly(
+        make_controller("mpc", "osqp", DEFAULT.with_horizon(40)), standard_encounter("head-on")
+    )
+    assert longer.separation_m.min() > flown.separation_m.min() + 5
+
+
+@pytest.mark.parametrize("encounter", ENCOUNTERS)
+def test_qp_and_ipopt_fly_the_same_vo_mpc_path(encounter: str) -> None:
+    qp = _flown("vo-mpc", "osqp", "default", encounter)
+    nlp = _flown("vo-mpc", "ipopt", "default", encounter)
+    # Stated tolerance: 6 m anywhere on the path (octagons vs disks, linearised vs exact speed).
+    assert np.abs(qp.own[:, :3] - nlp.own[:, :3]).max() < 6.0
+    assert abs(qp.separation_m.min() - nlp.separation_m.min()) < 0.5
+
+
+def _vo_problem(model: UavModel) -> tuple[ControlProblem, np.ndarray]:
+    encounter = standard_encounter("head-on", time_to_cpa_s=10.0, miss_m=5.0)
+    intruder = encounter.intruder.positions(np.arange(model.horizon + 1) * model.dt_s)
+    state = np.concatenate([encounter.own_position, encounter.own_velocity])
+    reference = _reference(encounter.own_position, encounter.own_velocity, model)
+    w = np.diag([1.0, 1.0, 0.25])
+    return ControlProblem(state, reference, intruder, w, True), intruder
+
+
+@pytest.mark.parametrize("solver", ["osqp", "ipopt"])
+def test_the_plan_satisfies_the_small_uavs_bounds(solver: str) -> None:
+    model = DEFAULT
+    problem, _ = _vo_problem(model)
+    result = make_controller("vo-mpc", solver, model).solve(problem)
+    assert result.status == "optimal"
+    plan = result.plan_states
+    for accel in result.plan_controls:
+        assert np.hypot(accel[0], accel[1]) <= model.max_accel_horizontal_mps2 + 1e-3
+        assert abs(accel[2]) <= model.max_accel_vertical_mps2 + 1e-3
+    speed = np.hypot(plan[1:, 3], plan[1:, 4])
+    assert speed.min() >= model.min_speed_mps - 1e-3
+    assert speed.max() <= model.max_speed_mps + 1e-3
+    assert np.abs(plan[1:, 5]).max() <= model.max_climb_mps + 1e-3
+    # The VO cannot be met in the first steps at 5 m/s²: the slack says by how much.
+    assert result.vo_violation_mps > 0.1
+
+
+@pytest.mark.parametrize("solver", ["osqp", "ipopt"])
+def test_the_plan_satisfies_the_vo_half_space(solver: str) -> None:
+    model = PAPER  # enough authority to leave the cone within one step
+    problem, intruder = _vo_problem(model)
+    result = make_controller("vo-mpc", solver, model).solve(problem)
+    assert result.status == "optimal"
+    plan, state = result.plan_states, problem.state
+    for accel in result.plan_controls:
+        assert np.abs(accel).max() <= model.max_accel_axis_mps2 + 1e-3
+    # Independent check: every planned relative velocity is outside the collision cone.
+    intruder_v = np.gradient(intruder, model.dt_s, axis=0)
+    radius = AvoidanceSettings().vo_radius_m
+    assert outside_cone(intruder[1:] - plan[1:, :3], plan[1:, 3:] - intruder_v[1:], radius).all()
+    assert result.vo_violation_mps < 1e-2
+    # It started inside the cone: the plan had to change the velocity.
+    start = outside_cone(intruder[:1] - state[None, :3], (state[3:] - intruder_v[0])[None], radius)
+    assert not start[0]
+
+
+def test_lemma1_margin_is_the_gaussian_quantile() -> None:
+    normals = np.array([[1.0, 0.0, 0.0], [0.0, 0.6, 0.8]])
+    w = np.diag([4.0, 1.0, 9.0])
+    kappa = lemma1_margin(normals, w, delta=0.1)
+    sigma = np.sqrt([4.0, 0.36 * 1 + 0.64 * 9])
+    np.testing.assert_allclose(kappa, norm.ppf(0.9) * sigma, rtol=1e-9)
+    # Monte Carlo: with E[nᵀv] = κ, nᵀv < 0 happens with probability δ.
+    rng = np.random.default_rng(0)
+    v = rng.multivariate_normal(kappa[0] * normals[0], w, 200_000)
+    assert abs(np.mean(v @ normals[0] < 0) - 0.1) < 0.005
+
+
+def test_vo_half_space_is_tangent_to_the_cone_and_gives_way_right() -> None:
+    r = np.array([[100.0, 0.0, 0.0]])
+    v = np.array([[30.0, 0.0, 0.0]])  # straight at the intruder, no lean
+    normals, active = vo_rows(r, v, 25.0)
+    assert active[0]
+    alpha = math.asin(25.0 / 100.0)
+    angle = math.acos(normals[0] @ r[0] / 100.0)
+    assert angle == pytest.approx(math.pi / 2 + alpha)
+    assert normals[0, 1] < 0  # heading east, the right is −y
+    # Leaning left: the left tangent plane is chosen.
+    normals_left, _ = vo_rows(r, np.array([[30.0, 2.0, 0.0]]), 25.0)
+    assert normals_left[0, 1] > 0
+    # Diverging: no row.
+    assert not vo_rows(r, -v, 25.0)[1][0]
+
+
+def test_fallback_shifts_the_previous_plan_then_escapes() -> None:
+    model = DEFAULT
+    controller = make_controller("vo-mpc", "osqp", model)
+    encounter = standard_encounter("head-on")
+    state = np.concatenate([encounter.own_position, encounter.own_velocity])
+    intruder = encounter.intruder.positions(np.arange(model.horizon + 1) * model.dt_s + 5.0)
+    reference = _reference(encounter.own_position, encounter.own_velocity, model)
+    problem = ControlProblem(state, reference, intruder, np.eye(3), True)
+    first = controller.solve(problem)
+    controller.force_failure = True
+    shifted = controller.solve(problem)
+    assert shifted.status == "shifted"
+    np.testing.assert_allclose(shifted.accel, first.plan_controls[1], atol=1e-3)
+    statuses = [controller.solve(problem).status for _ in range(model.horizon)]
+    assert statuses[-1] == "escape"
+    escape = controller.solve(problem)
+    assert escape.fallbacks == model.horizon + 2
+    # The escape turns away from an intruder ahead (right of the line of sight) at full authority.
+    assert escape.accel[1] < 0
+    assert np.hypot(*escape.accel[:2]) == pytest.approx(model.horizontal_accel_limit)
+    # A late solve (deadline missed) is a fallback too.
+    late = make_controller("mpc", "osqp", model, AvoidanceSettings(deadline_s=1e-9))
+    late.solve(problem)
+    assert late.solve(problem).solver_status.startswith("late")
+
+
+def test_a_failing_solver_never_stops_an_encounter() -> None:
+    controller = make_controller("vo-mpc", "osqp", DEFAULT)
+    controller.force_failure = True
+    flown = fly(controller, standard_encounter("head-on"))
+    assert flown.results[-1].fallbacks == len(flown.results)
+    assert {r.status for r in flown.results} == {"escape"}
+    assert flown.separation_m.min() > 10.0  # the escape manoeuvre alone clears a collision
+
+
+def test_turning_intruder_keeps_its_speed_and_turns_at_its_rate() -> None:
+    intruder = KinematicIntruder(np.zeros(3), np.array([50.0, 0.0, 2.0]), turn_rate_dps=3.0)
+    t = np.arange(0, 30.01, 0.01)
+    positions = intruder.positions(t)
+    velocity = np.gradient(positions, t, axis=0)
+    np.testing.assert_allclose(np.hypot(velocity[:, 0], velocity[:, 1])[5:-5], 50.0, rtol=1e-4)
+    heading = np.degrees(np.arctan2(velocity[-5, 1], velocity[-5, 0]))
+    assert heading == pytest.approx(3.0 * t[-5], abs=0.05)
+    assert positions[-1, 2] == pytest.approx(60.0)
+
+
+def test_plant_saturates_and_presets_are_documented() -> None:
+    state = np.array([0.0, 0.0, 0.0, 34.0, 0.0, 0.0])
+    nxt = step_state(state, np.array([50.0, 50.0, 50.0]), DEFAULT, None)
+    assert np.hypot(nxt[3], nxt[4]) <= DEFAULT.max_speed_mps + 1e-9
+    assert nxt[5] == pytest.approx(DEFAULT.max_accel_vertical_mps2 * DEFAULT.dt_s)
+    assert PAPER.max_accel_axis_mps2 == 100.0
+    assert PAPER.horizon == 20
+    assert PAPER.position_weight == 1000.0
+    assert PAPER.control_weight == 1e-6
+    with pytest.raises(MuasInputError, match="horizon"):
+        UavModel(horizon=1)
+    with pytest.raises(MuasInputError, match="speeds"):
+        UavModel(min_speed_mps=40.0, max_speed_mps=35.0)
+    with pytest.raises(MuasInputError, match="unknown UAV preset"):
+        uav_preset("glider")
+    with pytest.raises(MuasInputError, match="unknown solver"):
+        make_controller("mpc", "gurobi")
