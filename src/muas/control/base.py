@@ -39,10 +39,17 @@ class AvoidanceSettings:
     """r_A + r_B: combined radius of the velocity obstacle."""
     delta: float = 0.1
     """Allowed violation probability of the VO chance constraint (paper: 0.1)."""
-    slack_linear: float = 1e5
-    """Exact-penalty weight per metre (or m/s) of violated separation, relative to Q_pos = 1."""
-    slack_quadratic: float = 1e3
-    """Quadratic slack weight (keeps the problem strictly convex in the slacks)."""
+    slack_linear: float = 1e3
+    """L1 penalty per metre (or m/s) of violated separation, relative to Q_pos = 1.
+    Larger values (1e5) set OSQP's relative dual tolerance (eps_rel·‖q‖∞) so loose
+    that it stopped on plans far from optimal (measured: 0.45 instead of 4.6 m/s²)."""
+    slack_quadratic: float = 1e4
+    """Quadratic slack weight: with the L1 term, a violation only where no plan meets
+    the constraint (then about (λ − slack_linear) / (2·slack_quadratic))."""
+    solver_margin: float = 0.05
+    """Separation and VO rows are tightened by this (m, m/s): OSQP's tolerance
+    (eps_rel 1e-3) leaves residuals up to 0.047 in closed loop (measured), which
+    must not eat into d_min or Lemma 1's margin."""
     deadline_s: float = math.inf
     """A solve slower than this is late and its plan is not used. Infinite by
     default, so that campaigns give the same result on any machine; a flight

@@ -77,12 +77,12 @@ def constraint_rows(
     intruder = problem.intruder_positions[1:]
     intruder_v = intruder_velocities(problem.intruder_positions, model.dt_s)[1:]
     normals = distance_rows(own[:, :3], intruder, right_of(intruder_v - own[:, 3:]))
-    rhs = settings.d_min_m + np.sum(normals * intruder, axis=1)
+    rhs = settings.d_min_m + settings.solver_margin + np.sum(normals * intruder, axis=1)
     distance_active = np.ones(n, dtype=bool)
     vo_normal, approaching = vo_rows(
         intruder - own[:, :3], own[:, 3:] - intruder_v, settings.vo_radius_m
     )
     kappa = lemma1_margin(vo_normal, problem.velocity_covariance, settings.delta)
-    vo_rhs = np.sum(vo_normal * intruder_v, axis=1) + kappa
+    vo_rhs = np.sum(vo_normal * intruder_v, axis=1) + kappa + settings.solver_margin
     vo_active = approaching & bool(vo and problem.vo_active)
     return Rows(normals, rhs, distance_active, vo_normal, vo_rhs, vo_active, direction)

@@ -143,7 +143,21 @@ class IpoptController(PlanningController):
             state, reference, intruder, problem.velocity_covariance, problem.vo_active
         )
         rows = constraint_rows(local, guess, self._model, self.settings, self.vo)
-        lbg = self._lbg.copy()
+        lbg, ubg = self._lbg.copy(), self._ubg.copy()
+        lbx, ubx = self._lbx.copy(), self._ubx.copy()
+        # Bounds the current velocity already violates become reachable ones (as in the QP).
+        m = self._model
+        reach = np.arange(1, n + 1) * m.dt_s
+        vz = 3 * n + np.arange(n) * 6 + 5
+        lbx[vz] = np.minimum(lbx[vz], state[5] + reach * m.max_accel_vertical_mps2)
+        ubx[vz] = np.maximum(ubx[vz], state[5] - reach * m.max_accel_vertical_mps2)
+        speed = float(np.hypot(state[3], state[4]))
+        a_h = min(m.horizontal_accel_limit, 1e6)
+        ubg[7 * n : 8 * n] = np.maximum(ubg[7 * n : 8 * n], np.maximum(speed - reach * a_h, 0) ** 2)
+        low = np.where(lbg[7 * n : 8 * n] > -_INF, lbg[7 * n : 8 * n], -_INF)
+        lbg[7 * n : 8 * n] = np.where(
+            low > -_INF, np.minimum(low, (speed + reach * a_h) ** 2), low
+        )
         lbg[8 * n : 9 * n] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
         lbg[9 * n :] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
         params = np.concatenate(
@@ -151,7 +165,7 @@ class IpoptController(PlanningController):
         )
         start = np.concatenate([guess_controls.ravel(), guess[1:].ravel(), np.zeros(2 * n)])
         solution = self._nlp(
-            x0=start, p=params, lbx=self._lbx, ubx=self._ubx, lbg=lbg, ubg=self._ubg
+            x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
         )
         stats = self._nlp.stats()
         status = str(stats.get("return_status", "unknown"))

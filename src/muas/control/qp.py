@@ -5,7 +5,9 @@ built once with a fixed sparsity pattern; each step only the vectors and the
 linearised rows' coefficients are updated (``Ax``), and the solver is warm
 started from the previous plan shifted by one step. Positions are expressed
 relative to the UAV's current position, which keeps the problem well scaled
-wherever the encounter happens. Separation rows are soft with an exact (L1)
+wherever the encounter happens. Tolerances: eps_abs 1e-4, eps_rel 1e-3 (residuals ≤ 0.05 m or m/s in closed
+loop, covered by ``AvoidanceSettings.solver_margin``; 1e-4 on both costs 3×
+the iterations for no change in outcome, measured). Separation rows are soft with an exact (L1)
 penalty large enough that the solver only gives separation away when no
 feasible plan exists, which keeps the QP feasible and well conditioned when
 a constraint cannot be met in time.
@@ -42,11 +44,12 @@ class OsqpController(PlanningController):
         model: UavModel,
         settings: AvoidanceSettings | None = None,
         vo: bool = False,
-        eps: float = 1e-4,
+        eps_abs: float = 1e-4,
+        eps_rel: float = 1e-3,
         max_iter: int = 4000,
     ) -> None:
         super().__init__(model, settings or AvoidanceSettings(), vo)
-        self.eps = eps
+        self.eps_abs, self.eps_rel = eps_abs, eps_rel
         self.max_iter = max_iter
         self._build()
 
@@ -121,21 +124,36 @@ class OsqpController(PlanningController):
                 entry(r, self._u(k), diag_v)
                 entry(r, self._u(k) + 1, sign * diag_v)
         # Velocity: octagon below the top speed, vertical bounds, linearised minimum speed.
+        # Each row remembers its direction and the acceleration available along it,
+        # so that a state estimate already outside a bound widens that bound to what
+        # the UAV can reach (max deceleration) instead of making the QP infeasible.
         face_v = _bound(m.max_speed_mps * OCTAGON_FACE)
         self._speed_entries: list[tuple[int, int]] = []
         self._speed_rows = []
+        velocity_rows: list[tuple[int, int, tuple[float, float, float], float]] = []
         for k in range(1, n + 1):
             vx = self._x(k) + 3
-            entry(new_row(-face_v, face_v), vx, 1.0)
-            entry(new_row(-face_v, face_v), vx + 1, 1.0)
+            for direction, reach in (((1.0, 0.0, 0.0), axis_a), ((0.0, 1.0, 0.0), axis_a)):
+                r = new_row(-face_v, face_v)
+                entry(r, vx + int(direction[1]), 1.0)
+                velocity_rows.append((r, k, direction, reach))
             for sign in (1.0, -1.0):
                 r = new_row(-face_v, face_v)
                 entry(r, vx, diag_v)
                 entry(r, vx + 1, sign * diag_v)
-            entry(new_row(-_bound(m.max_descent_mps), _bound(m.max_climb_mps)), vx + 2, 1.0)
+                velocity_rows.append((r, k, (diag_v, sign * diag_v, 0.0), face_a))
+            r = new_row(-_bound(m.max_descent_mps), _bound(m.max_climb_mps))
+            entry(r, vx + 2, 1.0)
+            velocity_rows.append((r, k, (0.0, 0.0, 1.0), m.max_accel_vertical_mps2))
             r = new_row(m.min_speed_mps if m.min_speed_mps > 0 else -_INF, _INF)
             self._speed_rows.append(r)
             self._speed_entries.append((entry(r, vx, 1.0), entry(r, vx + 1, 0.0)))
+        self._vel_rows = np.array([row for row, _, _, _ in velocity_rows])
+        self._vel_dirs = np.array([d for _, _, d, _ in velocity_rows])
+        self._vel_reach = np.array(
+            [min(reach, 1e6) * k * m.dt_s for _, k, _, reach in velocity_rows]
+        )
+        self._speed_reach = np.arange(1, n + 1) * m.dt_s * min(face_a, axis_a, 1e6)
         # Separation: n_kᵀ p_k + s_k ≥ rhs; VO: m_kᵀ v_k + s'_k ≥ rhs'; slacks ≥ 0.
         self._dist_rows, self._vo_rows = [], []
         self._dist_entries: list[list[int]] = []
@@ -187,8 +205,8 @@ class OsqpController(PlanningController):
             self._a_csc.copy(),
             self._lower_base.copy(),
             self._upper_base.copy(),
-            eps_abs=self.eps,
-            eps_rel=self.eps,
+            eps_abs=self.eps_abs,
+            eps_rel=self.eps_rel,
             max_iter=self.max_iter,
             polishing=False,
             check_termination=5,
@@ -226,6 +244,13 @@ class OsqpController(PlanningController):
         values[self._speed_slots] = rows.speed_direction[:, :2]
         values[self._dist_slots] = rows.distance_normal
         values[self._vo_slots] = rows.vo_normal
+        # Bounds the current velocity already violates become reachable ones.
+        current = self._vel_dirs @ state[3:]
+        upper[self._vel_rows] = np.maximum(upper[self._vel_rows], current - self._vel_reach)
+        lower[self._vel_rows] = np.minimum(lower[self._vel_rows], current + self._vel_reach)
+        along = rows.speed_direction[:, :2] @ state[3:5]
+        speed_rows = np.asarray(self._speed_rows)
+        lower[speed_rows] = np.minimum(lower[speed_rows], along + self._speed_reach)
         lower[self._dist_index] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
         lower[self._vo_index] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
         self._solver.update(q=q, l=lower, u=upper, Ax=values[self._ids])

@@ -1,0 +1,243 @@
+"""The online safety logic of one UAV: track, predict, assess, decide (paper §2.4).
+
+:class:`SafetyMonitor` is the component a flight stack embeds. Each control
+period it takes the measured positions of the UAV and of one intruder and
+returns a :class:`Decision`: the collision risk, whether an alert is up, the
+acceleration to command, and why. The simulator drives it exactly as a
+flight stack would; nothing in it knows the truth.
+
+Per step: both aircraft are filtered (:class:`KalmanTracker`); at each
+predictor step (1 s) both are forecast from their filtered histories and the
+TDC estimator gives P_c and P_total; an alert (P_total above the threshold)
+or the intruder inside the VO activation range switches the UAV from its
+nominal path to the avoidance controller, whose first control is applied.
+The UAV returns to its nominal path once no alert has been raised for
+``release_s`` and the aircraft are diverging.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from muas.control.base import ControlProblem, Controller, ControlResult
+from muas.control.model import UavModel, saturate_control
+from muas.errors import MuasInputError
+from muas.prediction.base import FloatArray, Predictor
+from muas.risk.encounter import path_from_forecast
+from muas.risk.tdc import TdcEstimator, TdcSettings
+from muas.simulation.paths import NominalPath
+from muas.simulation.tracking import KalmanTracker
+
+Mode = Literal["nominal", "avoid"]
+Activation = Literal["range", "alert"]
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """How the monitor decides; the defaults are the paper's where it gives them."""
+
+    noise_sigma_m: float = 1.0
+    """σ of the position measurements the trackers assume, metres."""
+    tdc: TdcSettings = field(default_factory=TdcSettings)
+    """The risk estimator's settings (paper: D_s = 40 m, P_t = 0.1, 1000 trials)."""
+    vo_activation: Activation = "range"
+    """``range``: the VO applies while the intruder is within ``vo_range_m`` (the
+    paper); ``alert``: from the alert on, for as long as the UAV avoids."""
+    vo_range_m: float = 75.0
+    """VO activation range, metres (paper: 75)."""
+    release_s: float = 3.0
+    """Back to the nominal path after this long without an alert, once diverging."""
+    tracking_gain: float = 0.25
+    """k_p of the nominal path-following law a = k_p Δp + 2√k_p Δv, 1/s²."""
+    jerk_sigma: float = 3.0
+    """Trackers' process noise, m/s³."""
+
+    def __post_init__(self) -> None:
+        if not self.noise_sigma_m >= 0:
+            raise MuasInputError(f"noise sigma must be >= 0 m, got {self.noise_sigma_m}")
+        if self.vo_activation not in ("range", "alert"):
+            raise MuasInputError(f"VO activation must be range or alert, got {self.vo_activation!r}")
+        for name in ("vo_range_m", "release_s", "tracking_gain", "jerk_sigma"):
+            if not getattr(self, name) > 0:
+                raise MuasInputError(f"monitor {name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the monitor decided at one step."""
+
+    t: float
+    mode: Mode
+    alert: bool
+    """P_total of the latest assessment above the threshold."""
+    p_step: float
+    """Latest P_c (NaN before the first assessment)."""
+    p_total: float
+    assessed: bool
+    """A new risk assessment was made at this step."""
+    accel: FloatArray
+    """(3,) acceleration command, m/s²."""
+    vo_active: bool
+    own_estimate: FloatArray
+    """(6,) filtered UAV state."""
+    intruder_estimate: FloatArray
+    """(6,) filtered intruder state."""
+    control: ControlResult | None
+    """The avoidance controller's answer (None in nominal mode)."""
+    step_time_s: float
+    """Wall time of this step (tracking, prediction, risk and control)."""
+
+
+class SafetyMonitor:
+    """Online risk assessment and avoidance for one UAV against one intruder."""
+
+    def __init__(
+        self,
+        model: UavModel,
+        path: NominalPath,
+        predictor: Predictor,
+        controller: Controller | None,
+        settings: MonitorSettings | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.model = model
+        self.path = path
+        self.predictor = predictor
+        self.controller = controller
+        self.settings = settings or MonitorSettings()
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        ratio = predictor.step_s / model.dt_s
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise MuasInputError(
+                f"the predictor's step ({predictor.step_s} s) must be a multiple of the "
+                f"control step ({model.dt_s} s)"
+            )
+        self._ratio = round(ratio)
+        needed = self.settings.tdc.steps_needed
+        if predictor.horizon < needed:
+            raise MuasInputError(
+                f"the predictor forecasts {predictor.horizon} steps; the TDC needs {needed}"
+            )
+        self._estimator = TdcEstimator(self.settings.tdc)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (a new encounter)."""
+        s = self.settings
+        self._own = KalmanTracker(self.model.dt_s, s.noise_sigma_m, s.jerk_sigma)
+        self._intruder = KalmanTracker(self.model.dt_s, s.noise_sigma_m, s.jerk_sigma)
+        length = (self.predictor.history - 1) * self._ratio + 1
+        self._history: deque[FloatArray] = deque(maxlen=length)
+        self._steps = 0
+        self._mode: Mode = "nominal"
+        self._alert = False
+        self._last_alert_t = -math.inf
+        self._p_step = math.nan
+        self._p_total = math.nan
+        self._forecast_t = math.nan
+        self._forecast_path: FloatArray | None = None
+        if self.controller is not None:
+            self.controller.reset()
+
+    def start(self, own_state: FloatArray) -> None:
+        """Optionally initialise the UAV's tracker with its known state [p, v] (6,)."""
+        self._own.start(own_state[:3], own_state[3:])
+
+    def _assess(self, t: float) -> bool:
+        if len(self._history) < self._history.maxlen:  # type: ignore[operator]
+            return False
+        window = np.stack(list(self._history)[:: self._ratio], axis=1)  # (2, L, 3)
+        forecast = self.predictor.forecast(window)
+        path, rmse = path_from_forecast(window, forecast)
+        estimate = self._estimator.estimate(path[:1], rmse[:1], path[1:], rmse[1:], self.rng)
+        self._p_step = float(estimate.p_step[0])
+        self._p_total = float(estimate.p_total[0])
+        self._alert = bool(estimate.alert[0])
+        self._forecast_t = t
+        self._forecast_path = path[1]
+        return True
+
+    def intruder_prediction(self, t: float, intruder: FloatArray) -> FloatArray:
+        """Intruder positions (N+1, 3) at t + k·Δt: the latest forecast, moved to start at
+        the current estimate; constant velocity before the first forecast."""
+        n, dt = self.model.horizon, self.model.dt_s
+        offsets = np.arange(n + 1) * dt
+        if self._forecast_path is None:
+            result: FloatArray = intruder[:3] + offsets[:, None] * intruder[3:]
+            return result
+        age = t - self._forecast_t
+        times = np.arange(len(self._forecast_path)) * self.predictor.step_s
+        query = age + offsets
+        path = self._forecast_path
+        along = np.column_stack([np.interp(query, times, path[:, i]) for i in range(3)])
+        # Beyond the forecast: continue the last segment.
+        beyond = query > times[-1]
+        if beyond.any():
+            last_v = (path[-1] - path[-2]) / self.predictor.step_s
+            along[beyond] = path[-1] + (query[beyond] - times[-1])[:, None] * last_v
+        now = np.array([np.interp(age, times, path[:, i]) for i in range(3)])
+        shifted: FloatArray = along + (intruder[:3] - now)
+        return shifted
+
+    def step(
+        self, t: float, own_measurement: FloatArray, intruder_measurement: FloatArray
+    ) -> Decision:
+        """One control period: measured positions (3,) of both aircraft at time ``t`` (s)."""
+        started = time.perf_counter()
+        own = self._own.update(np.asarray(own_measurement, dtype=float))
+        intruder = self._intruder.update(np.asarray(intruder_measurement, dtype=float))
+        self._history.append(np.stack([own[:3], intruder[:3]]))
+        assessed = False
+        if self._steps % self._ratio == 0:
+            assessed = self._assess(t)
+        self._steps += 1
+        if self._alert:
+            self._last_alert_t = t
+        relative = intruder[:3] - own[:3]
+        distance = float(np.linalg.norm(relative))
+        closing = float(relative @ (intruder[3:] - own[3:])) < 0
+        s = self.settings
+        in_range = distance < s.vo_range_m
+        if self.controller is not None:
+            if self._alert or in_range:
+                self._mode = "avoid"
+            elif self._mode == "avoid" and not closing and t - self._last_alert_t >= s.release_s:
+                self._mode = "nominal"
+        vo_active = self._mode == "avoid" and (in_range if s.vo_activation == "range" else True)
+        n, dt = self.model.horizon, self.model.dt_s
+        reference = self.path.states(t + np.arange(n + 1) * dt)
+        result = None
+        if self._mode == "avoid" and self.controller is not None:
+            problem = ControlProblem(
+                own,
+                reference,
+                self.intruder_prediction(t, intruder),
+                self._own.velocity_covariance + self._intruder.velocity_covariance,
+                vo_active,
+            )
+            result = self.controller.solve(problem)
+            accel = result.accel
+        else:
+            kp = s.tracking_gain
+            error = reference[0] - own
+            accel = saturate_control(kp * error[:3] + 2 * math.sqrt(kp) * error[3:], self.model)
+        return Decision(
+            t=t,
+            mode=self._mode,
+            alert=self._alert,
+            p_step=self._p_step,
+            p_total=self._p_total,
+            assessed=assessed,
+            accel=accel,
+            vo_active=vo_active,
+            own_estimate=own,
+            intruder_estimate=intruder,
+            control=result,
+            step_time_s=time.perf_counter() - started,
+        )

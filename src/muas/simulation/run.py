@@ -1,0 +1,215 @@
+"""One closed-loop run: fly an encounter with a method at a noise level, and score it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from muas.control import AvoidanceSettings, make_controller, step_state, uav_preset
+from muas.errors import MuasInputError
+from muas.prediction.base import FloatArray, Predictor
+from muas.risk.tdc import TdcSettings
+from muas.simulation.encounters import Encounter
+from muas.simulation.monitor import MonitorSettings, SafetyMonitor
+
+BASE_METHODS = ("none", "mpc", "vo-mpc", "vo-mpc-alert", "mpc-long")
+"""SPEC §8 method names; a ``:PREDICTOR`` suffix picks the intruder predictor."""
+PHYSICAL = ("cv", "ctr", "ekf")
+LEARNED = ("cnn", "lstm", "ekf-lstm")
+
+
+@dataclass(frozen=True)
+class Method:
+    """A parsed method name: avoidance configuration and in-loop predictor."""
+
+    name: str
+    base: str
+    predictor: str | None
+    """None: the default (the trained EKF-LSTM when a model directory is given, else ctr)."""
+
+    @property
+    def controller(self) -> str | None:
+        return None if self.base == "none" else ("vo-mpc" if "vo" in self.base else "mpc")
+
+    @property
+    def activation(self) -> str:
+        return "alert" if self.base == "vo-mpc-alert" else "range"
+
+
+def parse_method(name: str) -> Method:
+    """``vo-mpc``, ``mpc-long:cv``, ... (SPEC §8)."""
+    base, _, predictor = name.strip().partition(":")
+    if base not in BASE_METHODS:
+        raise MuasInputError(f"unknown method {base!r} (choose from {', '.join(BASE_METHODS)})")
+    if predictor and predictor not in PHYSICAL + LEARNED:
+        raise MuasInputError(
+            f"unknown predictor {predictor!r} in method {name!r} "
+            f"(choose from {', '.join(PHYSICAL + LEARNED)})"
+        )
+    return Method(name.strip(), base, predictor or None)
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """What every run of a campaign shares."""
+
+    collision_distance_m: float = 10.0
+    """A run fails if the 3-D separation ever falls below this."""
+    avoidance: AvoidanceSettings = field(default_factory=AvoidanceSettings)
+    """d_min (25 m) and the VO's combined radius (25 m)."""
+    tdc: TdcSettings = field(default_factory=TdcSettings)
+    """D_s = 40 m, P_t = 0.1, 1000 trials (the paper's)."""
+    long_horizon: int = 40
+    """Horizon of ``mpc-long`` (4 s), steps."""
+    vo_range_m: float = 75.0
+    release_s: float = 3.0
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """A flown run: per-step arrays (T+1 samples) and its metrics."""
+
+    t: FloatArray
+    own: FloatArray
+    """(T+1, 6) true UAV state."""
+    intruder: FloatArray
+    """(T+1, 3) true intruder position."""
+    nominal: FloatArray
+    """(T+1, 3) UAV nominal position."""
+    p_step: FloatArray
+    """(T+1,) latest P_c at each step (NaN before the first assessment)."""
+    p_total: FloatArray
+    assessed: FloatArray
+    """(T+1,) 1 where a new assessment was made."""
+    alert: FloatArray
+    mode: list[str]
+    solve_time_s: FloatArray
+    """(T+1,) avoidance solve time (NaN where none)."""
+    step_time_s: FloatArray
+    fallbacks: int
+    metrics: dict[str, Any]
+
+
+def run_metrics(
+    t: FloatArray,
+    own: FloatArray,
+    intruder: FloatArray,
+    nominal: FloatArray,
+    p_step_assessed: FloatArray,
+    alert: FloatArray,
+    solve_time_s: FloatArray,
+    fallbacks: int,
+    collision_distance_m: float,
+) -> dict[str, Any]:
+    """SPEC §7 metrics from arrays: positions (T, 3), probabilities at assessments (M,)."""
+    gap = own - intruder
+    horizontal = np.hypot(gap[:, 0], gap[:, 1])
+    distance = np.linalg.norm(gap, axis=1)
+    alerts = np.flatnonzero(alert > 0)
+    flown = float(np.sum(np.linalg.norm(np.diff(own, axis=0), axis=1)))
+    planned = float(np.sum(np.linalg.norm(np.diff(nominal, axis=0), axis=1)))
+    solves = solve_time_s[np.isfinite(solve_time_s)]
+    i_min = int(np.argmin(distance))
+    return {
+        "min_distance_m": float(horizontal.min()),
+        "min_distance_3d_m": float(distance.min()),
+        "time_of_min_distance_s": float(t[i_min]),
+        "success": bool(distance.min() >= collision_distance_m),
+        "mean_collision_prob": float(np.mean(p_step_assessed)) if len(p_step_assessed) else None,
+        "max_collision_prob": float(np.max(p_step_assessed)) if len(p_step_assessed) else None,
+        "alert_time_s": float(t[alerts[0]]) if len(alerts) else None,
+        "max_deviation_m": float(np.linalg.norm(own - nominal, axis=1).max()),
+        "final_deviation_m": float(np.linalg.norm(own[-1] - nominal[-1])),
+        "extra_distance_m": flown - planned,
+        "solves": len(solves),
+        "mean_solve_ms": float(np.mean(solves) * 1e3) if len(solves) else None,
+        "max_solve_ms": float(np.max(solves) * 1e3) if len(solves) else None,
+        "fallbacks": int(fallbacks),
+    }
+
+
+def simulate(
+    encounter: Encounter,
+    method: Method,
+    predictor: Predictor,
+    noise_sigma_m: float,
+    seed: int,
+    settings: SimulationSettings | None = None,
+    solver: str = "osqp",
+) -> RunRecord:
+    """Fly ``encounter`` closed-loop (SPEC §7). Seeds: noise and process noise come from
+    ``seed`` alone, so every method meets the same measurements (paired comparisons)."""
+    settings = settings or SimulationSettings()
+    model = uav_preset(encounter.preset)
+    if not math.isclose(model.dt_s, encounter.dt_s):
+        raise MuasInputError(f"encounter step {encounter.dt_s} s differs from the UAV's {model.dt_s} s")
+    controller = None
+    if method.controller is not None:
+        if method.base == "mpc-long":
+            model = model.with_horizon(settings.long_horizon)
+        controller = make_controller(method.controller, solver, model, settings.avoidance)
+    monitor_settings = MonitorSettings(
+        noise_sigma_m=noise_sigma_m,
+        tdc=settings.tdc,
+        vo_activation="alert" if method.activation == "alert" else "range",
+        vo_range_m=settings.vo_range_m,
+        release_s=settings.release_s,
+    )
+    noise_rng, process_rng, risk_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
+    )
+    path = encounter.nominal
+    monitor = SafetyMonitor(model, path, predictor, controller, monitor_settings, risk_rng)
+    steps = encounter.steps
+    t = np.arange(steps + 1) * encounter.dt_s
+    state = np.concatenate([encounter.own_position, encounter.own_velocity])
+    monitor.start(state)
+    own = np.empty((steps + 1, 6))
+    own[0] = state
+    p_step = np.full(steps + 1, np.nan)
+    p_total = np.full(steps + 1, np.nan)
+    assessed = np.zeros(steps + 1)
+    alert = np.zeros(steps + 1)
+    solve = np.full(steps + 1, np.nan)
+    step_time = np.full(steps + 1, np.nan)
+    modes = []
+    fallbacks = 0
+    for i in range(steps + 1):
+        noise = noise_rng.normal(0.0, noise_sigma_m, (2, 3)) if noise_sigma_m > 0 else np.zeros((2, 3))
+        decision = monitor.step(
+            float(t[i]), own[i, :3] + noise[0], encounter.intruder_positions[i] + noise[1]
+        )
+        p_step[i], p_total[i] = decision.p_step, decision.p_total
+        assessed[i] = decision.assessed
+        alert[i] = decision.alert
+        modes.append(decision.mode)
+        step_time[i] = decision.step_time_s
+        if decision.control is not None:
+            solve[i] = decision.control.solve_time_s
+            fallbacks = decision.control.fallbacks
+        if i < steps:
+            own[i + 1] = step_state(own[i], decision.accel, model, process_rng)
+    nominal = path.states(t)[:, :3]
+    metrics = run_metrics(
+        t,
+        own[:, :3],
+        encounter.intruder_positions,
+        nominal,
+        p_step[assessed > 0],
+        alert,
+        solve,
+        fallbacks,
+        settings.collision_distance_m,
+    )
+    metrics["avoid_steps"] = sum(m == "avoid" for m in modes)
+    return RunRecord(
+        t, own, encounter.intruder_positions, nominal, p_step, p_total, assessed, alert, modes,
+        solve, step_time, fallbacks, metrics,
+    )
+
+
+def with_tdc(settings: SimulationSettings, **changes: Any) -> SimulationSettings:
+    return replace(settings, tdc=replace(settings.tdc, **changes))

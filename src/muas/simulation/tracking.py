@@ -1,0 +1,77 @@
+"""Tracking at the control rate: a constant-acceleration Kalman filter per aircraft.
+
+The learned predictors work at their own step (1 s); measurements arrive at
+Δt = 0.1 s. The tracker filters every measurement with the paper's filter
+structure (state [p, v, a], H = [I, 0]) and a piecewise-constant jerk
+process noise, and hands the filtered positions to the predictor (whose
+EKF-LSTM filters them again at its own step) and the velocity estimate and
+its covariance to the controller (W of Lemma 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from muas.prediction.ekf import MEASUREMENT, STATE_SIZE, ca_transition, kf_predict, kf_update
+from muas.prediction.base import FloatArray
+
+
+def jerk_noise(dt_s: float, jerk_sigma: float) -> FloatArray:
+    """Q (9, 9) of a piecewise-constant jerk of standard deviation ``jerk_sigma`` (m/s³)."""
+    g = np.array([dt_s**3 / 6, dt_s**2 / 2, dt_s])
+    result: FloatArray = np.kron(np.outer(g, g), np.eye(3)) * jerk_sigma**2
+    return result
+
+
+@dataclass
+class KalmanTracker:
+    """Filters one aircraft's position measurements (3,) at a fixed step."""
+
+    dt_s: float
+    measurement_sigma_m: float
+    jerk_sigma: float = 3.0
+    """Process noise: σ of the jerk, m/s³ (a manoeuvring light aircraft)."""
+    state: FloatArray = field(default_factory=lambda: np.zeros(STATE_SIZE))
+    covariance: FloatArray = field(default_factory=lambda: np.eye(STATE_SIZE))
+    started: bool = False
+
+    def __post_init__(self) -> None:
+        self._f = ca_transition(self.dt_s)
+        self._q = jerk_noise(self.dt_s, self.jerk_sigma)
+        self._r = (max(self.measurement_sigma_m, 1e-3) ** 2) * np.eye(3)
+
+    def start(self, position: FloatArray, velocity: FloatArray | None = None) -> None:
+        """Initialise at a measured position (and a known velocity, if any)."""
+        self.state = np.zeros(STATE_SIZE)
+        self.state[:3] = position
+        velocity_var = 100.0**2
+        if velocity is not None:
+            self.state[3:6] = velocity
+            velocity_var = 1.0
+        self.covariance = np.diag(
+            [self.measurement_sigma_m**2 + 1e-6] * 3 + [velocity_var] * 3 + [25.0] * 3
+        )
+        self.started = True
+
+    def update(self, measurement: FloatArray) -> FloatArray:
+        """Fuse a position measurement (3,); returns the filtered state [p, v] (6,)."""
+        z = np.asarray(measurement, dtype=float)
+        if not self.started:
+            self.start(z)
+            return self.position_velocity
+        x, p = kf_predict(self.state[None], self.covariance, self._f, self._q)
+        x, p = kf_update(x, p, z[None], MEASUREMENT, self._r)
+        self.state, self.covariance = x[0], p
+        return self.position_velocity
+
+    @property
+    def position_velocity(self) -> FloatArray:
+        result: FloatArray = self.state[:6].copy()
+        return result
+
+    @property
+    def velocity_covariance(self) -> FloatArray:
+        result: FloatArray = self.covariance[3:6, 3:6].copy()
+        return result
