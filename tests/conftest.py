@@ -11,6 +11,15 @@ import pytest
 FIXTURES = Path(__file__).parent / "fixtures"
 
 
+@pytest.fixture(scope="session")
+def small_dataset():  # type: ignore[no-untyped-def]
+    """20 JSBSim trajectories (4 per class, 50 s), shared by every stage's tests."""
+    from muas.data.generate import GenerationSettings, generate_dataset
+
+    table, _ = generate_dataset(GenerationSettings(per_class=4, seed=5, duration_s=50.0))
+    return table
+
+
 @pytest.fixture
 def adsb_dir() -> Path:
     """Folder of real ADS-B samples (see fixtures/adsb/README.md)."""

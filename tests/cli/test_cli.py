@@ -25,7 +25,19 @@ def muas(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str
 
 
 @pytest.mark.parametrize(
-    "command", ["info", "import-adsb", "generate", "train", "evaluate", "risk", "bench", "demo"]
+    "command",
+    [
+        "info",
+        "import-adsb",
+        "generate",
+        "train",
+        "evaluate",
+        "risk",
+        "simulate",
+        "campaign",
+        "bench",
+        "demo",
+    ],
 )
 def test_every_command_has_help_with_an_example(command: str) -> None:
     result = muas(command, "--help")
@@ -132,3 +144,96 @@ def test_bench_quick_writes_json(tmp_path: Path) -> None:
 def _write(path: Path, data: bytes) -> Path:
     path.write_bytes(data)
     return path
+
+
+SCENARIO = """
+[own]
+position = [0.0, 0.0, 300.0]
+velocity = [20.0, 0.0, 0.0]
+
+[intruder]
+position = [1200.0, 3.0, 300.0]
+velocity = [-50.0, 0.0, 0.0]
+
+[sim]
+duration_s = 30.0
+noise_sigma_m = 1.0
+seed = 1
+"""
+
+
+def test_simulate_writes_metrics_trajectory_and_figure(tmp_path: Path) -> None:
+    scenario = tmp_path / "head-on.toml"
+    scenario.write_text(SCENARIO)
+    out = tmp_path / "run"
+    result = muas(
+        "simulate",
+        "--scenario",
+        str(scenario),
+        "--method",
+        "vo-mpc-alert",
+        "--noise",
+        "0.5",
+        "--out",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("resolved")
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in (
+        "min_distance_m",
+        "min_distance_3d_m",
+        "success",
+        "mean_collision_prob",
+        "alert_time_s",
+        "fallbacks",
+    ):
+        assert key in metrics
+    assert metrics["noise_sigma_m"] == 0.5
+    assert metrics["success"] is True
+    table = read_table(out / "trajectory.parquet")
+    assert set(table.traj_ids) == {"uav", "intruder"}
+    assert {"p_step", "p_total", "alert", "mode"} <= set(table.frame.columns)
+    assert (out / "avoidance.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            ("noise_sigma_m = 1.0", "noise_sigma_m = 1.0\ngusts = 2"),
+            "unknown key(s) gusts in [sim]",
+        ),
+        (("velocity = [-50.0, 0.0, 0.0]", "velocity = [-500.0, 0.0, 0.0]"), "beyond a manned"),
+    ],
+)
+def test_simulate_refuses_a_bad_scenario_and_writes_nothing(
+    tmp_path: Path, edit: tuple[str, str], message: str
+) -> None:
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(SCENARIO.replace(*edit))
+    out = tmp_path / "run"
+    result = muas("simulate", "--scenario", str(scenario), "--method", "mpc", "--out", str(out))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert message in lines[0]
+    assert str(scenario) in lines[0]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--methods", "mpc,warp"], "unknown method 'warp'"),
+        (["--noise", "0.5,abc"], "--noise must be comma-separated numbers"),
+        (["--methods", "mpc:lstm"], "needs --model-dir"),
+        (["--encounters", "0"], "--encounters must be >= 1"),
+    ],
+)
+def test_campaign_refuses_bad_options(tmp_path: Path, args: list[str], message: str) -> None:
+    out = tmp_path / "c"
+    result = muas("campaign", *args, "--out", str(out))
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert not out.exists()

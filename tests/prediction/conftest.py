@@ -6,15 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from muas.data.generate import GenerationSettings, generate_dataset
 from muas.data.table import TrajectoryTable
 from muas.prediction.pipeline import ModelBundle, TrainingPlan, train_models
-
-
-@pytest.fixture(scope="session")
-def small_dataset() -> TrajectoryTable:
-    table, _ = generate_dataset(GenerationSettings(per_class=4, seed=5, duration_s=50.0))
-    return table
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import tempfile
 from collections.abc import Mapping
 from dataclasses import replace
@@ -237,6 +238,48 @@ def _control_case(method: str, solver: str, encounter: str) -> BenchCase:
     )
 
 
+def _simulation_step(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+    from muas.prediction.priors import physical_predictor
+    from muas.simulation import EncounterSampler, parse_method, simulate
+
+    encounter = EncounterSampler().draw(0, 0)
+    predictor = physical_predictor("ctr")
+    method = parse_method("vo-mpc-alert")
+
+    def operation() -> object:
+        return simulate(encounter, method, predictor, 1.0, 0).step_time_s
+
+    return operation, {
+        "method": "vo-mpc-alert",
+        "predictor": "ctr",
+        "noise_sigma_m": 1.0,
+        "steps_per_run": encounter.steps + 1,
+        "note": "one monitor step: 2 trackers, forecast + TDC every 10th step, MPC when avoiding",
+    }
+
+
+def _simulation_campaign(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+    from muas.simulation import CampaignSettings, run_campaign
+
+    encounters = 2 if quick else 10
+    settings = CampaignSettings(
+        encounters=encounters, noise_levels=(0.5, 1.0, 2.0), methods=("mpc", "vo-mpc"), seed=0
+    )
+    data, _ = generate_dataset(GenerationSettings(per_class=2, seed=0))
+    jobs = max(1, len(os.sched_getaffinity(0)))
+    runs = encounters * 3 * 2
+
+    def operation() -> object:
+        with tempfile.TemporaryDirectory() as folder:
+            return run_campaign(settings, Path(folder) / "c", data, "local", jobs)
+
+    return operation, {
+        "runs": runs,
+        "jobs": jobs,
+        "note": "median_s / runs = seconds per run; 6000 runs take 6000 × that",
+    }
+
+
 def all_cases() -> list[BenchCase]:
     """Every benchmark case muas has, in pipeline order."""
     return [
@@ -263,4 +306,15 @@ def all_cases() -> list[BenchCase]:
             for solver in ("osqp", "ipopt")
             for encounter in ("head-on", "crossing")
         ],
+        BenchCase(
+            "simulation.step",
+            _simulation_step,
+            repeats=2,
+            quick_repeats=1,
+            warmup=1,
+            self_timed=True,
+        ),
+        BenchCase(
+            "simulation.campaign", _simulation_campaign, repeats=2, quick_repeats=1, warmup=0
+        ),
     ]

@@ -32,6 +32,14 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "muas.cli.risk_commands:risk",
         "Collision probability of two trajectories over time (dispersion cones).",
     ),
+    "simulate": (
+        "muas.cli.simulation_commands:simulate",
+        "Fly one encounter closed-loop and draw the avoidance.",
+    ),
+    "campaign": (
+        "muas.cli.simulation_commands:campaign",
+        "Run many encounters per noise level and method: Table 3.",
+    ),
     "bench": ("muas.cli.bench_command:bench", "Time muas' operations and write bench.json."),
     "demo": ("muas.cli.demo_command:demo", "Run the pipeline end to end on embedded defaults."),
 }

@@ -155,18 +155,14 @@ class IpoptController(PlanningController):
         a_h = min(m.horizontal_accel_limit, 1e6)
         ubg[7 * n : 8 * n] = np.maximum(ubg[7 * n : 8 * n], np.maximum(speed - reach * a_h, 0) ** 2)
         low = np.where(lbg[7 * n : 8 * n] > -_INF, lbg[7 * n : 8 * n], -_INF)
-        lbg[7 * n : 8 * n] = np.where(
-            low > -_INF, np.minimum(low, (speed + reach * a_h) ** 2), low
-        )
+        lbg[7 * n : 8 * n] = np.where(low > -_INF, np.minimum(low, (speed + reach * a_h) ** 2), low)
         lbg[8 * n : 9 * n] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
         lbg[9 * n :] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
         params = np.concatenate(
             [state, reference[1:].ravel(), rows.distance_normal.ravel(), rows.vo_normal.ravel()]
         )
         start = np.concatenate([guess_controls.ravel(), guess[1:].ravel(), np.zeros(2 * n)])
-        solution = self._nlp(
-            x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
-        )
+        solution = self._nlp(x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = self._nlp.stats()
         status = str(stats.get("return_status", "unknown"))
         iterations = int(stats.get("iter_count", 0))

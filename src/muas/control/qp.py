@@ -5,9 +5,13 @@ built once with a fixed sparsity pattern; each step only the vectors and the
 linearised rows' coefficients are updated (``Ax``), and the solver is warm
 started from the previous plan shifted by one step. Positions are expressed
 relative to the UAV's current position, which keeps the problem well scaled
-wherever the encounter happens. Tolerances: eps_abs 1e-4, eps_rel 1e-3 (residuals ≤ 0.05 m or m/s in closed
-loop, covered by ``AvoidanceSettings.solver_margin``; 1e-4 on both costs 3×
-the iterations for no change in outcome, measured). Separation rows are soft with an exact (L1)
+wherever the encounter happens.
+
+Tolerances: eps_abs 1e-4, eps_rel 1e-3. Residuals stay below 0.05 m (or m/s) in
+closed loop (measured), covered by ``AvoidanceSettings.solver_margin``; 1e-4 on
+both costs 3× the iterations for no change in outcome. ρ is updated every 25
+iterations (a fixed interval: OSQP's default times itself, which made runs
+machine-dependent). Separation rows are soft with an L1 plus quadratic
 penalty large enough that the solver only gives separation away when no
 feasible plan exists, which keeps the QP feasible and well conditioned when
 a constraint cannot be met in time.

@@ -192,3 +192,59 @@ def probability_figure(
         twin.set_ylabel("true separation [m]", color="grey")
     axes.legend(fontsize=7, loc="upper left")
     return figure
+
+
+def avoidance_figure(
+    t: FloatArray,
+    own: FloatArray,
+    intruder: FloatArray,
+    nominal: FloatArray,
+    avoiding: NDArray[np.bool_],
+    p_step: FloatArray,
+    threshold: float,
+    collision_distance_m: float,
+    title: str = "",
+) -> Figure:
+    """Top view of both paths with the avoidance stretch, separation and P_c over time
+    (like the paper's Figure 12). Positions (T, 3) metres; ``avoiding`` (T,)."""
+    figure = Figure(figsize=(11.0, 4.2))
+    top, right = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.2, 1.0]})
+    top.plot(nominal[:, 0], nominal[:, 1], "k--", linewidth=0.8, label="UAV nominal")
+    top.plot(own[:, 0], own[:, 1], color="tab:blue", linewidth=1.2, label="UAV flown")
+    if avoiding.any():
+        masked = np.where(avoiding[:, None], own[:, :2], np.nan)
+        top.plot(masked[:, 0], masked[:, 1], color="tab:orange", linewidth=2.5, label="avoiding")
+    top.plot(intruder[:, 0], intruder[:, 1], color="tab:red", linewidth=1.2, label="intruder")
+    i = int(np.argmin(np.linalg.norm(own - intruder, axis=1)))
+    top.plot(
+        [own[i, 0], intruder[i, 0]],
+        [own[i, 1], intruder[i, 1]],
+        "m:",
+        linewidth=1.5,
+        label="closest approach",
+    )
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.legend(fontsize=7)
+    top.set_title(title, fontsize=9)
+    distance = np.linalg.norm(own - intruder, axis=1)
+    right.plot(t, distance, color="tab:blue", label="3-D separation")
+    right.axhline(
+        collision_distance_m,
+        color="red",
+        linestyle="--",
+        linewidth=1,
+        label=f"collision {collision_distance_m:g} m",
+    )
+    right.set_yscale("log")
+    right.set_xlabel("time [s]")
+    right.set_ylabel("separation [m]")
+    twin = right.twinx()
+    finite = np.isfinite(p_step)
+    twin.plot(t[finite], p_step[finite], color="tab:green", linewidth=1, label="P_c")
+    twin.axhline(threshold, color="tab:green", linestyle=":", linewidth=1)
+    twin.set_ylim(-0.02, 1.02)
+    twin.set_ylabel("P_c", color="tab:green")
+    right.legend(fontsize=7, loc="upper right")
+    return figure

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pandas as pd
 
 from muas.prediction.base import MODEL_NAMES
-from muas.reporting.paper import PAPER_TABLE2
+from muas.reporting.paper import PAPER_TABLE2, PAPER_TABLE3
+from muas.simulation.table3 import sign_test_p
 
 CLASS_ORDER = ("level", "circling", "s_turn", "dive", "roll")
 
@@ -34,4 +35,65 @@ def table2_markdown(table: pd.DataFrame, title: str = "Table 2: prediction error
         "Ours: held-out test trajectories (split by trajectory). Paper: its Table 2, on its "
         "own data (not public); its RMSE is per axis, as ours."
     )
+    return "\n".join(lines) + "\n"
+
+
+def table3_markdown(
+    table: pd.DataFrame, paired: pd.DataFrame | None = None, title: str = "Table 3: avoidance"
+) -> str:
+    """``table3.csv`` as markdown with the paper's Table 3 beside, then paired outcomes."""
+    header = [
+        "noise σ (m)",
+        "method",
+        "min distance (m)",
+        "success (%)",
+        "95 % interval",
+        "mean P_c (%)",
+        "n",
+        "failed runs",
+        "paper: min distance / success / P_c",
+    ]
+    lines = [f"### {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in table.itertuples(index=False):
+        paper = PAPER_TABLE3.get(float(row.noise), {}).get(str(row.method))  # type: ignore[arg-type]
+        paper_text = f"{paper[0]:.1f} / {paper[1]:.1f} / {paper[2]:.2f}" if paper else "–"
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    f"{row.noise:g}",
+                    str(row.method),
+                    f"{row.min_distance_m:.1f}",
+                    f"{row.success_rate_pct:.1f}",
+                    f"{row.success_ci_low_pct:.1f}–{row.success_ci_high_pct:.1f}",
+                    f"{row.mean_collision_prob_pct:.2f}",
+                    str(row.n),
+                    str(row.failed_runs),
+                    paper_text,
+                ]
+            )
+            + " |"
+        )
+    lines += [
+        "",
+        "Success: the 3-D separation never fell below the collision distance. Min distance: "
+        "mean over runs of each run's smallest horizontal separation. Mean P_c: mean over "
+        "runs of the run's mean TDC probability. Interval: Wilson 95 %. Paper: its Table 3 "
+        "(its encounter set is not published).",
+    ]
+    if paired is not None and len(paired):
+        lines += [
+            "",
+            "#### Paired outcomes (same encounters, same noise)",
+            "",
+            "| noise σ (m) | A | B | only A succeeds | only B succeeds | both | neither "
+            "| sign test p |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for pair in paired.to_dict("records"):
+            p = sign_test_p(int(pair["only_a"]), int(pair["only_b"]))
+            lines.append(
+                f"| {pair['noise']:g} | {pair['a']} | {pair['b']} | {pair['only_a']} | "
+                f"{pair['only_b']} | {pair['both']} | {pair['neither']} | {p:.3g} |"
+            )
     return "\n".join(lines) + "\n"

@@ -60,7 +60,7 @@ class Encounter:
 
     def unmitigated_miss(self) -> tuple[float, float]:
         """(time s, 3-D distance m) of closest approach if the UAV does not avoid."""
-        t = np.arange(len(self.intruder_positions)) * self.dt_s
+        t: FloatArray = np.arange(len(self.intruder_positions), dtype=np.float64) * self.dt_s
         own = self.nominal.states(t)[:, :3]
         distance = np.linalg.norm(own - self.intruder_positions, axis=1)
         i = int(np.argmin(distance))
@@ -136,7 +136,7 @@ class EncounterSampler:
                 self._tracks.append((kind, track))
 
     def draw(self, index: int, seed: int) -> Encounter:
-        """Encounter ``index`` of the suite with ``seed``: the same pair gives the same encounter."""
+        """Encounter ``index`` of the suite with ``seed`` (the same pair, the same encounter)."""
         rng = np.random.default_rng([seed, index, 7919])
         for _ in range(100):
             encounter = self._try(index, rng)
@@ -177,7 +177,7 @@ class EncounterSampler:
             heading_at_zero = intruder_heading  # heading at the closest approach
             velocity = speed * np.array([math.cos(heading_at_zero), math.sin(heading_at_zero), 0.0])
             relative = KinematicIntruder(np.zeros(3), velocity, turn)
-            t = np.arange(steps + 1) * dt - t_cpa
+            t: FloatArray = np.arange(steps + 1, dtype=np.float64) * dt - t_cpa
             positions = target + relative.positions(t)
         cpa_velocity = (positions[cpa_step + 1] - positions[cpa_step - 1]) / (2 * dt)
         closing = float(np.linalg.norm(cpa_velocity - own_v))
@@ -193,9 +193,7 @@ class EncounterSampler:
             "intruder_speed_mps": float(np.linalg.norm(cpa_velocity[:2])),
             "turn_rate_dps": turn,
         }
-        return Encounter(
-            f"E{index:05d}", own_p, own_v, positions, dt, self.preset, kind, geometry
-        )
+        return Encounter(f"E{index:05d}", own_p, own_v, positions, dt, self.preset, kind, geometry)
 
 
 # -- scenario files (SPEC §7) ---------------------------------------------------------
@@ -287,7 +285,7 @@ def load_scenario(path: str | Path, dt_s: float = 0.1) -> Scenario:
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise MuasInputError(f"{path} [sim]: seed must be a non-negative integer, got {seed!r}")
     steps = round(duration / dt_s)
-    t = np.arange(steps + 1) * dt_s
+    t: FloatArray = np.arange(steps + 1, dtype=np.float64) * dt_s
     where = f"{path} [intruder]"
     if "trajectory" in intruder:
         if {"position", "velocity", "turn_rate_dps"} & set(intruder):

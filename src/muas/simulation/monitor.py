@@ -25,17 +25,18 @@ from typing import Literal
 
 import numpy as np
 
-from muas.control.base import ControlProblem, Controller, ControlResult
+from muas.control.base import Controller, ControlProblem, ControlResult
 from muas.control.model import UavModel, saturate_control
 from muas.errors import MuasInputError
 from muas.prediction.base import FloatArray, Predictor
 from muas.risk.encounter import path_from_forecast
 from muas.risk.tdc import TdcEstimator, TdcSettings
 from muas.simulation.paths import NominalPath
-from muas.simulation.tracking import KalmanTracker
+from muas.simulation.tracking import KalmanTracker, turn_extrapolation
 
 Mode = Literal["nominal", "avoid"]
 Activation = Literal["range", "alert"]
+ControlPrediction = Literal["tracker", "forecast"]
 
 
 @dataclass(frozen=True)
@@ -57,12 +58,23 @@ class MonitorSettings:
     """k_p of the nominal path-following law a = k_p Δp + 2√k_p Δv, 1/s²."""
     jerk_sigma: float = 3.0
     """Trackers' process noise, m/s³."""
+    control_prediction: ControlPrediction = "tracker"
+    """Where the controller's intruder positions (over its 2–4 s horizon) come from:
+    ``tracker``, a coordinated-turn extrapolation of the latest filtered state at the
+    control rate (the paper: "the most recent state estimates"), or ``forecast``, the
+    in-loop predictor's 1 s forecast interpolated (older by up to one predictor step)."""
 
     def __post_init__(self) -> None:
         if not self.noise_sigma_m >= 0:
             raise MuasInputError(f"noise sigma must be >= 0 m, got {self.noise_sigma_m}")
+        if self.control_prediction not in ("tracker", "forecast"):
+            raise MuasInputError(
+                f"control prediction must be tracker or forecast, got {self.control_prediction!r}"
+            )
         if self.vo_activation not in ("range", "alert"):
-            raise MuasInputError(f"VO activation must be range or alert, got {self.vo_activation!r}")
+            raise MuasInputError(
+                f"VO activation must be range or alert, got {self.vo_activation!r}"
+            )
         for name in ("vo_range_m", "release_s", "tracking_gain", "jerk_sigma"):
             if not getattr(self, name) > 0:
                 raise MuasInputError(f"monitor {name} must be > 0, got {getattr(self, name)}")
@@ -164,10 +176,13 @@ class SafetyMonitor:
         return True
 
     def intruder_prediction(self, t: float, intruder: FloatArray) -> FloatArray:
-        """Intruder positions (N+1, 3) at t + k·Δt: the latest forecast, moved to start at
-        the current estimate; constant velocity before the first forecast."""
+        """Intruder positions (N+1, 3) at t + k·Δt for the controller (see
+        ``MonitorSettings.control_prediction``). ``forecast``: the latest forecast moved
+        to start at the current estimate; constant velocity before the first one."""
         n, dt = self.model.horizon, self.model.dt_s
-        offsets = np.arange(n + 1) * dt
+        offsets: FloatArray = np.arange(n + 1, dtype=np.float64) * dt
+        if self.settings.control_prediction == "tracker":
+            return turn_extrapolation(self._intruder.state, offsets)
         if self._forecast_path is None:
             result: FloatArray = intruder[:3] + offsets[:, None] * intruder[3:]
             return result
@@ -211,7 +226,8 @@ class SafetyMonitor:
                 self._mode = "nominal"
         vo_active = self._mode == "avoid" and (in_range if s.vo_activation == "range" else True)
         n, dt = self.model.horizon, self.model.dt_s
-        reference = self.path.states(t + np.arange(n + 1) * dt)
+        times: FloatArray = t + np.arange(n + 1, dtype=np.float64) * dt
+        reference = self.path.states(times)
         result = None
         if self._mode == "avoid" and self.controller is not None:
             problem = ControlProblem(

@@ -32,7 +32,7 @@ class StraightPath:
 
 @dataclass(frozen=True)
 class WaypointRoute:
-    """Waypoints (W, 3) flown at ``speed_mps`` in straight legs; holds the last leg's velocity after."""
+    """Waypoints (W, 3) flown at ``speed_mps`` in straight legs (the last leg continues)."""
 
     waypoints: FloatArray
     speed_mps: float

@@ -145,7 +145,9 @@ def simulate(
     settings = settings or SimulationSettings()
     model = uav_preset(encounter.preset)
     if not math.isclose(model.dt_s, encounter.dt_s):
-        raise MuasInputError(f"encounter step {encounter.dt_s} s differs from the UAV's {model.dt_s} s")
+        raise MuasInputError(
+            f"encounter step {encounter.dt_s} s differs from the UAV's {model.dt_s} s"
+        )
     controller = None
     if method.controller is not None:
         if method.base == "mpc-long":
@@ -164,7 +166,7 @@ def simulate(
     path = encounter.nominal
     monitor = SafetyMonitor(model, path, predictor, controller, monitor_settings, risk_rng)
     steps = encounter.steps
-    t = np.arange(steps + 1) * encounter.dt_s
+    t: FloatArray = np.arange(steps + 1, dtype=np.float64) * encounter.dt_s
     state = np.concatenate([encounter.own_position, encounter.own_velocity])
     monitor.start(state)
     own = np.empty((steps + 1, 6))
@@ -175,10 +177,12 @@ def simulate(
     alert = np.zeros(steps + 1)
     solve = np.full(steps + 1, np.nan)
     step_time = np.full(steps + 1, np.nan)
-    modes = []
+    modes: list[str] = []
     fallbacks = 0
     for i in range(steps + 1):
-        noise = noise_rng.normal(0.0, noise_sigma_m, (2, 3)) if noise_sigma_m > 0 else np.zeros((2, 3))
+        noise = (
+            noise_rng.normal(0.0, noise_sigma_m, (2, 3)) if noise_sigma_m > 0 else np.zeros((2, 3))
+        )
         decision = monitor.step(
             float(t[i]), own[i, :3] + noise[0], encounter.intruder_positions[i] + noise[1]
         )
@@ -206,8 +210,19 @@ def simulate(
     )
     metrics["avoid_steps"] = sum(m == "avoid" for m in modes)
     return RunRecord(
-        t, own, encounter.intruder_positions, nominal, p_step, p_total, assessed, alert, modes,
-        solve, step_time, fallbacks, metrics,
+        t,
+        own,
+        encounter.intruder_positions,
+        nominal,
+        p_step,
+        p_total,
+        assessed,
+        alert,
+        modes,
+        solve,
+        step_time,
+        fallbacks,
+        metrics,
     )
 
 

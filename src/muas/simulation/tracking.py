@@ -10,18 +10,19 @@ its covariance to the controller (W of Lemma 1).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from muas.prediction.ekf import MEASUREMENT, STATE_SIZE, ca_transition, kf_predict, kf_update
 from muas.prediction.base import FloatArray
+from muas.prediction.ekf import MEASUREMENT, STATE_SIZE, ca_transition, kf_predict, kf_update
 
 
 def jerk_noise(dt_s: float, jerk_sigma: float) -> FloatArray:
     """Q (9, 9) of a piecewise-constant jerk of standard deviation ``jerk_sigma`` (m/s³)."""
-    g = np.array([dt_s**3 / 6, dt_s**2 / 2, dt_s])
-    result: FloatArray = np.kron(np.outer(g, g), np.eye(3)) * jerk_sigma**2
+    g = np.array([dt_s**3 / 6, dt_s**2 / 2, dt_s], dtype=np.float64) * jerk_sigma
+    result: FloatArray = np.kron(np.outer(g, g), np.eye(3)).astype(np.float64)
     return result
 
 
@@ -75,3 +76,29 @@ class KalmanTracker:
     def velocity_covariance(self) -> FloatArray:
         result: FloatArray = self.covariance[3:6, 3:6].copy()
         return result
+
+
+MAX_TURN_RATE_RPS = math.radians(30.0)
+
+
+def turn_extrapolation(state: FloatArray, times: FloatArray) -> FloatArray:
+    """Positions (K, 3) at ``times`` (s from now) from a tracked state [p, v, a] (9,).
+
+    A coordinated turn: the horizontal turn rate ω = (v × a)_z / |v_h|² (clipped to
+    ±30 °/s) from the tracker's acceleration, constant speed, constant climb rate.
+    Over the controller's 2–4 s it follows a manoeuvring intruder where a
+    straight line does not.
+    """
+    p, v, a = state[:3], state[3:6], state[6:9]
+    speed_sq = float(v[0] ** 2 + v[1] ** 2)
+    t = np.asarray(times, dtype=float)
+    omega = 0.0 if speed_sq < 1.0 else float(v[0] * a[1] - v[1] * a[0]) / speed_sq
+    omega = float(np.clip(omega, -MAX_TURN_RATE_RPS, MAX_TURN_RATE_RPS))
+    if abs(omega) < 1e-6:
+        straight: FloatArray = p + t[:, None] * v
+        return straight
+    c, s = np.cos(omega * t), np.sin(omega * t)
+    dx = (v[0] * s - v[1] * (1 - c)) / omega
+    dy = (v[1] * s + v[0] * (1 - c)) / omega
+    turning: FloatArray = p + np.column_stack([dx, dy, v[2] * t])
+    return turning

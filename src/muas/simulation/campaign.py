@@ -1,0 +1,368 @@
+"""Campaigns: many encounters × noise levels × methods, on a process pool or Ray (SPEC §7–8).
+
+Every run is a pure function of its :class:`Task` (the encounter, the method,
+the noise level and a seed derived from the campaign seed, the encounter and
+the noise level: every method meets the same measurement noise). So the rows
+are identical whichever executor and job count. Finished runs are appended
+to ``runs.checkpoint.jsonl`` as they arrive; a campaign started again on the
+same folder with the same settings runs only what is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import multiprocessing
+import os
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from muas.data.io import atomic_path, check_output_directory
+from muas.data.table import TrajectoryTable
+from muas.errors import MuasInputError
+from muas.prediction.base import Predictor
+from muas.prediction.priors import physical_predictor
+from muas.simulation.encounters import Encounter, EncounterSampler, SuiteSettings
+from muas.simulation.run import (
+    LEARNED,
+    Method,
+    SimulationSettings,
+    parse_method,
+    simulate,
+)
+
+log = logging.getLogger(__name__)
+
+Executor = Literal["local", "ray"]
+MARKER = "campaign.json"
+CHECKPOINT = "runs.checkpoint.jsonl"
+
+
+@dataclass(frozen=True)
+class CampaignSettings:
+    """A campaign: which cells, how many encounters, where to run."""
+
+    encounters: int = 100
+    noise_levels: tuple[float, ...] = (0.5, 1.0, 2.0)
+    """σ of the position measurements, metres."""
+    methods: tuple[str, ...] = ("mpc", "vo-mpc")
+    seed: int = 0
+    preset: str = "default"
+    solver: str = "osqp"
+    model_dir: str | None = None
+    """A trained model folder for learned in-loop predictors (and the default predictor)."""
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    suite: SuiteSettings = field(default_factory=SuiteSettings)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.encounters, int) or self.encounters < 1:
+            raise MuasInputError(f"--encounters must be >= 1, got {self.encounters!r}")
+        if not self.noise_levels:
+            raise MuasInputError("--noise needs at least one level")
+        for sigma in self.noise_levels:
+            if not (math.isfinite(sigma) and 0 <= sigma <= 100):
+                raise MuasInputError(f"noise levels must be in [0, 100] m, got {sigma}")
+        if len(set(self.noise_levels)) != len(self.noise_levels):
+            raise MuasInputError("--noise lists a level twice")
+        if not self.methods:
+            raise MuasInputError("--methods needs at least one method")
+        parsed = [parse_method(m) for m in self.methods]
+        if len({m.name for m in parsed}) != len(parsed):
+            raise MuasInputError("--methods lists a method twice")
+        if self.model_dir is None and any(m.predictor in LEARNED for m in parsed):
+            raise MuasInputError("a learned in-loop predictor needs --model-dir")
+
+    def fingerprint(self) -> dict[str, Any]:
+        """What must match for a resumed campaign to continue this one."""
+        data = asdict(self)
+        data.pop("encounters")  # more encounters may be added to a finished campaign
+        result: dict[str, Any] = json.loads(json.dumps(data, default=str))
+        return result
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of a campaign."""
+
+    encounter: Encounter
+    index: int
+    noise_sigma_m: float
+    method: str
+    seed: int
+    settings: SimulationSettings
+    solver: str
+    model_dir: str | None
+
+    @property
+    def key(self) -> tuple[str, float, str]:
+        return (self.encounter.name, self.noise_sigma_m, self.method)
+
+
+def run_seed(seed: int, index: int, noise_sigma_m: float) -> int:
+    """The seed of every method's run of encounter ``index`` at a noise level."""
+    sequence = np.random.SeedSequence([seed, index, round(noise_sigma_m * 1000)])
+    return int(sequence.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+@cache
+def _learned(model_dir: str) -> dict[str, Predictor]:
+    # One load per worker process: a bundle is read once, then reused by every run.
+    from muas.prediction.store import load_bundle
+
+    return load_bundle(model_dir).predictors
+
+
+def in_loop_predictor(method: Method, model_dir: str | None) -> Predictor:
+    """The method's predictor: its suffix, else the trained EKF-LSTM, else ``ctr``."""
+    name = method.predictor
+    if name is None:
+        name = "ekf-lstm" if model_dir is not None else "ctr"
+    if name in LEARNED:
+        if model_dir is None:
+            raise MuasInputError(f"method {method.name!r} needs --model-dir")
+        predictors = _learned(model_dir)
+        if name not in predictors:
+            raise MuasInputError(f"{model_dir} has no {name!r} model")
+        return predictors[name]
+    return physical_predictor(name)
+
+
+def run_task(task: Task) -> dict[str, Any]:
+    """Fly one task; any exception becomes a failed row, never a crash."""
+    method = parse_method(task.method)
+    row: dict[str, Any] = {
+        "encounter": task.encounter.name,
+        "index": task.index,
+        "kind": task.encounter.kind,
+        "noise": task.noise_sigma_m,
+        "method": task.method,
+        "predictor": method.predictor or ("ekf-lstm" if task.model_dir else "ctr"),
+        "seed": task.seed,
+        **{f"geometry_{k}": v for k, v in task.encounter.geometry.items()},
+    }
+    try:
+        predictor = in_loop_predictor(method, task.model_dir)
+        record = simulate(
+            task.encounter,
+            method,
+            predictor,
+            task.noise_sigma_m,
+            task.seed,
+            task.settings,
+            task.solver,
+        )
+        row.update(record.metrics)
+        row["error"] = None
+    except Exception as error:  # recorded, counted and reported; the campaign goes on
+        log.debug("run %s failed:\n%s", task.key, traceback.format_exc())
+        row["error"] = f"{type(error).__name__}: {error}"
+    return row
+
+
+def make_tasks(settings: CampaignSettings, dataset: TrajectoryTable | None) -> list[Task]:
+    """Every run of the campaign, in a fixed order."""
+    sampler = EncounterSampler(0.1, settings.suite, dataset, settings.preset)
+    encounters = [sampler.draw(i, settings.seed) for i in range(settings.encounters)]
+    return [
+        Task(
+            encounter,
+            i,
+            sigma,
+            method,
+            run_seed(settings.seed, i, sigma),
+            settings.simulation,
+            settings.solver,
+            settings.model_dir,
+        )
+        for i, encounter in enumerate(encounters)
+        for sigma in settings.noise_levels
+        for method in settings.methods
+    ]
+
+
+# -- executors --------------------------------------------------------------------------
+
+OnRow = Callable[[dict[str, Any]], None]
+
+
+def _failed_row(task: Task, error: str) -> dict[str, Any]:
+    return {
+        "encounter": task.encounter.name,
+        "index": task.index,
+        "kind": task.encounter.kind,
+        "noise": task.noise_sigma_m,
+        "method": task.method,
+        "seed": task.seed,
+        "error": error,
+    }
+
+
+def run_local(
+    tasks: Sequence[Task],
+    jobs: int,
+    on_row: OnRow,
+    function: Callable[[Task], dict[str, Any]] = run_task,
+) -> None:
+    """A process pool; a task whose worker dies is retried once, then recorded as failed."""
+    if jobs <= 1:
+        for task in tasks:
+            on_row(function(task))
+        return
+    attempts: dict[int, int] = {}
+    pending = list(range(len(tasks)))
+    context = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
+    while pending:
+        broken: list[int] = []
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+            futures: dict[Future[dict[str, Any]], int] = {
+                pool.submit(function, tasks[i]): i for i in pending
+            }
+            remaining = set(futures)
+            while remaining:
+                done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+                for future in done:
+                    i = futures[future]
+                    try:
+                        on_row(future.result())
+                    except BrokenProcessPool:
+                        broken.append(i)
+        pending = []
+        for i in broken:
+            attempts[i] = attempts.get(i, 0) + 1
+            if attempts[i] >= 2:
+                on_row(_failed_row(tasks[i], "worker died twice"))
+            else:
+                pending.append(i)
+        if broken:
+            log.warning("a worker died; retrying %d run(s)", len(pending))
+
+
+def run_ray(tasks: Sequence[Task], jobs: int, address: str | None, on_row: OnRow) -> None:
+    """Ray tasks (a running cluster at ``address``, else a local one with ``jobs`` CPUs).
+
+    Ray retries a task once when its worker dies (``max_retries=1``).
+    """
+    try:
+        import ray
+    except ImportError as error:  # an optional dependency
+        raise MuasInputError("--executor ray needs Ray: pip install 'muas[cluster]'") from error
+    started_here = not ray.is_initialized()
+    if started_here:
+        kwargs: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "logging_level": logging.WARNING,
+        }
+        if address:
+            ray.init(address=address, **kwargs)
+        else:
+            ray.init(num_cpus=max(jobs, 1), **kwargs)
+    try:
+        remote = ray.remote(max_retries=1, retry_exceptions=False)(run_task)
+        refs = {remote.remote(task): task for task in tasks}
+        remaining = list(refs)
+        while remaining:
+            done, remaining = ray.wait(remaining, num_returns=1)
+            for ref in done:
+                try:
+                    on_row(ray.get(ref))
+                except ray.exceptions.RayError as error:
+                    on_row(_failed_row(refs[ref], f"worker died twice: {type(error).__name__}"))
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+# -- the campaign ---------------------------------------------------------------------------
+
+
+def _read_checkpoint(path: Path) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    if not path.exists():
+        return rows
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue  # a line cut by an interruption: that run is redone
+    return rows
+
+
+def prepare_folder(settings: CampaignSettings, out: Path) -> None:
+    """Claim ``out`` for this campaign (``campaign.json``), or check that it already is."""
+    check_output_directory(out, MARKER)
+    marker = out / MARKER
+    if marker.exists():
+        previous = json.loads(marker.read_text(encoding="utf-8"))
+        if previous.get("settings") != settings.fingerprint():
+            raise MuasInputError(
+                f"{out} holds a campaign with other settings; give a new --out or --fresh"
+            )
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(marker) as tmp:
+        tmp.write_text(json.dumps({"settings": settings.fingerprint()}, indent=2))
+
+
+def run_campaign(
+    settings: CampaignSettings,
+    out: Path,
+    dataset: TrajectoryTable | None = None,
+    executor: Executor = "local",
+    jobs: int = 1,
+    address: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> pd.DataFrame:
+    """Run (or resume) a campaign into ``out``; returns one row per run, in task order."""
+    out = Path(out)
+    prepare_folder(settings, out)
+    tasks = make_tasks(settings, dataset)
+    checkpoint = out / CHECKPOINT
+    wanted = {task.key for task in tasks}
+    done: dict[tuple[str, float, str], dict[str, Any]] = {}
+    for row in _read_checkpoint(checkpoint):
+        key = (row["encounter"], float(row["noise"]), row["method"])
+        if key in wanted:
+            done[key] = row
+    todo = [task for task in tasks if task.key not in done]
+    log.info("campaign: %d runs, %d already done", len(tasks), len(tasks) - len(todo))
+    count = [len(tasks) - len(todo)]
+    with checkpoint.open("a", encoding="utf-8") as sink:
+
+        def on_row(row: dict[str, Any]) -> None:
+            sink.write(json.dumps(row, default=_json_default) + "\n")
+            sink.flush()
+            os.fsync(sink.fileno())
+            done[(row["encounter"], float(row["noise"]), row["method"])] = row
+            count[0] += 1
+            if progress is not None:
+                progress(count[0], len(tasks))
+
+        if executor == "ray":
+            run_ray(todo, jobs, address, on_row)
+        elif executor == "local":
+            run_local(todo, jobs, on_row)
+        else:
+            raise MuasInputError(f"unknown executor {executor!r} (local, ray)")
+    rows = [done[task.key] for task in tasks]
+    return pd.DataFrame(rows)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot write {type(value).__name__} to the checkpoint")
+
+
+def completed(rows: Iterable[dict[str, Any]]) -> int:
+    return sum(1 for row in rows if row.get("error") is None)

@@ -1,0 +1,156 @@
+"""Campaigns: executors agree, interruptions lose nothing, failures are counted."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+from muas.data import write_table
+from muas.simulation import CampaignSettings, SimulationSettings, SuiteSettings, run_campaign
+from muas.simulation.campaign import CHECKPOINT, Task, make_tasks, run_local, run_task
+from muas.simulation.run import with_tdc
+
+# Short encounters and fewer Monte Carlo trials keep these tests to seconds.
+SUITE = SuiteSettings(time_to_cpa_s=(10.0, 12.0), after_cpa_s=4.0)
+SIMULATION = with_tdc(SimulationSettings(), trials=200)
+TIMING = ["mean_solve_ms", "max_solve_ms"]  # measured wall time: not part of the result
+
+
+def _settings(**changes: Any) -> CampaignSettings:
+    base: dict[str, Any] = {
+        "encounters": 3,
+        "noise_levels": (1.0,),
+        "methods": ("none", "vo-mpc-alert"),
+        "seed": 2,
+        "simulation": SIMULATION,
+        "suite": SUITE,
+    }
+    base.update(changes)
+    return CampaignSettings(**base)
+
+
+def _rows(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame.drop(columns=TIMING).reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def reference(small_dataset, tmp_path_factory: pytest.TempPathFactory) -> pd.DataFrame:  # type: ignore[no-untyped-def]
+    return run_campaign(_settings(), tmp_path_factory.mktemp("ref") / "c", small_dataset, jobs=1)
+
+
+def test_a_campaign_has_one_row_per_run(reference: pd.DataFrame) -> None:
+    assert len(reference) == 3 * 1 * 2
+    assert reference["error"].isna().all()
+    none = reference[reference["method"] == "none"]
+    assert not none["success"].any()  # the suite is near-collision: doing nothing fails
+    assert set(reference["predictor"]) == {"ctr"}
+
+
+def test_executors_and_job_counts_give_identical_rows(
+    small_dataset,
+    reference: pd.DataFrame,
+    tmp_path: Path,  # type: ignore[no-untyped-def]
+) -> None:
+    pooled = run_campaign(_settings(), tmp_path / "pool", small_dataset, jobs=2)
+    pd.testing.assert_frame_equal(_rows(pooled), _rows(reference))
+    on_ray = run_campaign(_settings(), tmp_path / "ray", small_dataset, executor="ray", jobs=2)
+    pd.testing.assert_frame_equal(_rows(on_ray), _rows(reference))
+
+
+def test_a_failing_run_is_recorded_and_the_campaign_goes_on(small_dataset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    settings = _settings(methods=("none:ctr", "mpc:ekf-lstm"), model_dir=str(tmp_path / "missing"))
+    runs = run_campaign(settings, tmp_path / "c", small_dataset, jobs=1)
+    failed = runs[runs["method"] == "mpc:ekf-lstm"]
+    assert failed["error"].notna().all()
+    assert failed["error"].str.contains("missing").all()
+    assert runs[runs["method"] == "none:ctr"]["error"].isna().all()
+
+
+_MARKER_ENV = "MUAS_TEST_DIE_ONCE"
+
+
+def _die_once(task: Task) -> dict[str, Any]:
+    marker = Path(os.environ[_MARKER_ENV]) / task.encounter.name
+    if task.index == 1 and not marker.exists():
+        marker.touch()
+        os._exit(3)  # the worker process dies mid-run
+    return run_task(task)
+
+
+def test_a_dead_worker_is_retried_once(small_dataset, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setenv(_MARKER_ENV, str(tmp_path))
+    tasks = make_tasks(_settings(methods=("none",)), small_dataset)
+    rows: list[dict[str, Any]] = []
+    run_local(tasks, 2, rows.append, function=_die_once)
+    assert sorted(r["index"] for r in rows) == [0, 1, 2]
+    assert all(r["error"] is None for r in rows)
+
+
+def test_kill_and_resume_loses_nothing(small_dataset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    data = tmp_path / "intruders.parquet"
+    write_table(small_dataset, data)
+    out = tmp_path / "campaign"
+    command = [
+        sys.executable,
+        "-c",
+        "import sys; from muas.cli.main import main; main(sys.argv[1:])",
+        "campaign",
+        "--encounters",
+        "3",
+        "--noise",
+        "1.0",
+        "--methods",
+        "none,vo-mpc-alert",
+        "--seed",
+        "2",
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--jobs",
+        "1",
+        "--trials",
+        "200",
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    checkpoint = out / CHECKPOINT
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if checkpoint.exists() and len(checkpoint.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    kept = len(checkpoint.read_text().splitlines())
+    assert 2 <= kept < 6
+    assert not (out / "table3.csv").exists()
+    resumed = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{kept} already done" in resumed.stderr
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert len(runs) == 6
+    # Same rows as an uninterrupted campaign with these settings (the CLI's default suite).
+    uninterrupted = run_campaign(
+        _settings(suite=SuiteSettings()), tmp_path / "again", small_dataset, jobs=1
+    )
+    pd.testing.assert_frame_equal(_rows(runs), _rows(uninterrupted), check_dtype=False)
+    table = pd.read_csv(out / "table3.csv")
+    assert list(table.columns[:6]) == [
+        "noise",
+        "method",
+        "min_distance_m",
+        "success_rate_pct",
+        "mean_collision_prob_pct",
+        "n",
+    ]
+    assert table["n"].tolist() == [3, 3]
+    assert json.loads((out / "campaign.json").read_text())["settings"]["seed"] == 2

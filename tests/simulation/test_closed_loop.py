@@ -1,0 +1,224 @@
+"""The closed loop: metrics, the monitor's decisions, determinism, scenario files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from muas.control import DEFAULT, make_controller
+from muas.errors import MuasInputError
+from muas.prediction.priors import physical_predictor
+from muas.simulation import (
+    Encounter,
+    EncounterSampler,
+    SafetyMonitor,
+    StraightPath,
+    SuiteSettings,
+    WaypointRoute,
+    load_scenario,
+    parse_method,
+    run_metrics,
+    simulate,
+)
+from muas.simulation.tracking import turn_extrapolation
+
+CTR = physical_predictor("ctr")
+
+
+def head_on(miss_m: float = 2.0, duration_s: float = 40.0) -> Encounter:
+    steps = round(duration_s / 0.1)
+    t = np.arange(steps + 1) * 0.1
+    intruder = np.array([1500.0, miss_m, 300.0]) + t[:, None] * np.array([-50.0, 0.0, 0.0])
+    return Encounter(
+        "head-on", np.array([0.0, 0.0, 300.0]), np.array([20.0, 0.0, 0.0]), intruder, 0.1
+    )
+
+
+def test_metrics_of_a_hand_made_run() -> None:
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    own = np.array([[0, 0, 0], [10, 0, 0], [20, 5, 0], [30, 0, 0]], dtype=float)
+    nominal = np.array([[0, 0, 0], [10, 0, 0], [20, 0, 0], [30, 0, 0]], dtype=float)
+    intruder = np.array([[60, 0, 4], [45, 3, 4], [26, 13, 4], [0, 0, 4]], dtype=float)
+    metrics = run_metrics(
+        t,
+        own,
+        intruder,
+        nominal,
+        np.array([0.1, 0.3]),
+        np.array([0, 1, 1, 0]),
+        np.array([np.nan, 0.002, 0.004, np.nan]),
+        2,
+        collision_distance_m=10.0,
+    )
+    assert metrics["min_distance_m"] == pytest.approx(10.0)  # (6, 8) horizontal at t = 2
+    assert metrics["min_distance_3d_m"] == pytest.approx(np.sqrt(116.0))
+    assert metrics["success"] is True
+    assert metrics["mean_collision_prob"] == pytest.approx(0.2)
+    assert metrics["alert_time_s"] == 1.0
+    assert metrics["max_deviation_m"] == pytest.approx(5.0)
+    assert metrics["extra_distance_m"] == pytest.approx(2 * np.hypot(10, 5) - 20)
+    assert metrics["mean_solve_ms"] == pytest.approx(3.0)
+    assert metrics["fallbacks"] == 2
+    failed = run_metrics(
+        t,
+        own,
+        intruder + np.array([0.0, -3.0, -4.0]),
+        nominal,
+        np.array([]),
+        np.zeros(4),
+        np.full(4, np.nan),
+        0,
+        10.0,
+    )
+    assert failed["success"] is False
+    assert failed["alert_time_s"] is None
+    assert failed["mean_collision_prob"] is None
+
+
+def test_vo_mpc_resolves_a_head_on_at_zero_noise_and_no_avoidance_does_not() -> None:
+    encounter = head_on()
+    resolved = simulate(encounter, parse_method("vo-mpc"), CTR, 0.0, 0)
+    assert resolved.metrics["success"]
+    # The paper's 75 m activation resolves it narrowly; the VO from the alert on, widely.
+    early = simulate(encounter, parse_method("vo-mpc-alert"), CTR, 0.0, 0)
+    assert early.metrics["min_distance_3d_m"] >= 20.0
+    assert early.metrics["min_distance_3d_m"] > resolved.metrics["min_distance_3d_m"] + 5
+    assert resolved.metrics["alert_time_s"] is not None
+    assert "avoid" in resolved.mode
+    assert resolved.mode[-1] == "nominal"
+    assert resolved.metrics["final_deviation_m"] < 10.0
+    unresolved = simulate(encounter, parse_method("none"), CTR, 0.0, 0)
+    assert not unresolved.metrics["success"]
+    assert unresolved.metrics["min_distance_3d_m"] < 3.0
+
+
+def test_same_seed_same_run_and_methods_share_the_noise() -> None:
+    encounter = head_on()
+    a = simulate(encounter, parse_method("mpc"), CTR, 1.0, 3)
+    b = simulate(encounter, parse_method("mpc"), CTR, 1.0, 3)
+    np.testing.assert_array_equal(a.own, b.own)
+    np.testing.assert_array_equal(a.p_step, b.p_step)
+    c = simulate(encounter, parse_method("mpc"), CTR, 1.0, 4)
+    assert not np.array_equal(a.own, c.own)
+
+
+def test_the_monitor_runs_without_the_simulator() -> None:
+    # A flight stack's view: measurements in, decisions out.
+    model = DEFAULT
+    path = StraightPath(np.array([0.0, 0.0, 300.0]), np.array([20.0, 0.0, 0.0]))
+    monitor = SafetyMonitor(model, path, CTR, make_controller("vo-mpc", "osqp", model))
+    encounter = head_on()
+    rng = np.random.default_rng(0)
+    own = np.array([0.0, 0.0, 300.0, 20.0, 0.0, 0.0])
+    decisions = []
+    for i in range(250):
+        decision = monitor.step(
+            i * 0.1,
+            own[:3] + rng.normal(0, 1, 3),
+            encounter.intruder_positions[i] + rng.normal(0, 1, 3),
+        )
+        decisions.append(decision)
+        own = np.concatenate(
+            [own[:3] + own[3:] * 0.1 + 0.005 * decision.accel, own[3:] + 0.1 * decision.accel]
+        )
+    assert np.isnan(decisions[0].p_step)
+    assert not decisions[0].assessed
+    first = next(d for d in decisions if d.assessed)
+    assert first.t == pytest.approx(9.0)  # ten 1 s samples of history
+    assert any(d.alert for d in decisions)
+    avoiding = [d for d in decisions if d.mode == "avoid"]
+    assert avoiding
+    assert all(d.control is not None for d in avoiding)
+    for d in decisions:
+        assert np.hypot(*d.accel[:2]) <= model.max_accel_horizontal_mps2 + 1e-6
+
+
+def test_turn_extrapolation_follows_a_steady_turn() -> None:
+    omega = np.radians(10.0)
+    v = np.array([50.0, 0.0, 1.0])
+    a = np.array([0.0, 50.0 * omega, 0.0])  # centripetal, turning left
+    future = turn_extrapolation(np.concatenate([np.zeros(3), v, a]), np.array([0.0, 2.0]))
+    expected = np.array([50 * np.sin(2 * omega) / omega, 50 * (1 - np.cos(2 * omega)) / omega, 2.0])
+    np.testing.assert_allclose(future[1], expected, atol=1e-9)
+
+
+def test_waypoint_route_flies_its_legs() -> None:
+    route = WaypointRoute(np.array([[0, 0, 100], [100, 0, 100], [100, 100, 100]], float), 10.0)
+    states = route.states(np.array([0.0, 5.0, 15.0, 30.0]))
+    np.testing.assert_allclose(states[1, :3], [50, 0, 100])
+    np.testing.assert_allclose(states[2, :3], [100, 50, 100])
+    np.testing.assert_allclose(states[3, 3:], [0, 10, 0])
+    with pytest.raises(MuasInputError, match="two waypoints"):
+        WaypointRoute(np.array([[0, 0, 0]], float), 10.0)
+
+
+def test_encounter_suite_is_reproducible_and_near_collision(small_dataset) -> None:  # type: ignore[no-untyped-def]
+    sampler = EncounterSampler(dataset=small_dataset)
+    a = [sampler.draw(i, 11) for i in range(12)]
+    b = [EncounterSampler(dataset=small_dataset).draw(i, 11) for i in range(12)]
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x.intruder_positions, y.intruder_positions)
+    kinds = {e.kind for e in a}
+    assert "turn" in kinds
+    assert kinds - {"turn"}
+    for e in a:
+        t_cpa, miss = e.unmitigated_miss()
+        assert miss < 15.0  # a near collision if nobody avoids
+        assert e.geometry["closing_mps"] >= SuiteSettings().min_closing_mps
+        assert t_cpa > SuiteSettings().warmup_s
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+GOOD = """
+[own]
+position = [0.0, 0.0, 300.0]
+velocity = [20.0, 0.0, 0.0]
+preset = "default"
+
+[intruder]
+position = [1500.0, 5.0, 300.0]
+velocity = [-50.0, 0.0, 0.0]
+turn_rate_dps = 1.0
+
+[sim]
+duration_s = 30.0
+noise_sigma_m = 2.0
+seed = 4
+"""
+
+
+def test_scenario_file_is_read(tmp_path: Path) -> None:
+    scenario = load_scenario(_write(tmp_path / "s.toml", GOOD))
+    assert scenario.noise_sigma_m == 2.0
+    assert scenario.seed == 4
+    assert scenario.encounter.steps == 300
+    assert scenario.encounter.kind == "turn"
+    np.testing.assert_allclose(scenario.encounter.intruder_positions[0], [1500, 5, 300])
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (("turn_rate_dps = 1.0", "turn_rate_dps = 1.0\nbank = 3"), "unknown key.*bank.*intruder"),
+        (("[sim]", "[wind]\nspeed = 3\n[sim]"), r"unknown section \[wind\]"),
+        (("velocity = [20.0, 0.0, 0.0]", "velocity = [60.0, 0.0, 0.0]"), "outside the UAV's 5–35"),
+        (("velocity = [20.0, 0.0, 0.0]", "velocity = [-2.0, 0.0, 0.0]"), "outside the UAV's 5–35"),
+        (("velocity = [-50.0, 0.0, 0.0]", "velocity = [-400.0, 0.0, 0.0]"), "beyond a manned"),
+        (("duration_s = 30.0", "duration_s = -1.0"), "duration_s"),
+        (("noise_sigma_m = 2.0", "noise_sigma_m = -2.0"), "noise_sigma_m"),
+        (("position = [1500.0, 5.0, 300.0]", "position = [1500.0, 5.0]"), "three numbers"),
+        (('preset = "default"', 'preset = "jet"'), "preset"),
+    ],
+)
+def test_bad_scenario_files_are_refused(
+    tmp_path: Path, change: tuple[str, str], message: str
+) -> None:
+    text = GOOD.replace(*change, 1)
+    with pytest.raises(MuasInputError, match=message):
+        load_scenario(_write(tmp_path / "bad.toml", text))
