@@ -27,4 +27,14 @@ if [ "$dev" = 1 ]; then
 else
   "${pip[@]}" install -c constraints.txt -e .
 fi
+# The report test drives Debian's Chromium (a browser test tools do not download).
+if [ "$dev" = 1 ] && ! { command -v chromium >/dev/null && command -v chromedriver >/dev/null; }; then
+  if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    echo "bootstrap: installing chromium and chromium-driver (apt)" >&2
+    apt-get update -qq >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null
+  else
+    echo "bootstrap: install chromium and chromium-driver for the report test" >&2
+  fi
+fi
 echo "bootstrap: muas installed in .venv ($(.venv/bin/python --version))" >&2

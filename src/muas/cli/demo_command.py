@@ -1,4 +1,4 @@
-"""``muas demo``: the whole pipeline on embedded defaults."""
+"""``muas demo``: the whole pipeline on embedded defaults, ending in report.html."""
 
 from __future__ import annotations
 
@@ -6,6 +6,9 @@ from pathlib import Path
 
 import click
 
+from muas.cli.progress import progress_bar
+from muas.data.io import check_output_directory
+from muas.errors import MuasInputError
 from muas.reporting.demo import DemoSettings, run_demo
 
 
@@ -18,20 +21,41 @@ from muas.reporting.demo import DemoSettings, run_demo
     help="Output folder.",
 )
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of every random stage.")
-def demo(out: Path, seed: int) -> None:
-    """Run the pipeline end to end on small embedded defaults.
+@click.option(
+    "--encounters", default=30, show_default=True, type=int, help="Campaign encounters per cell."
+)
+@click.option("--fresh", is_flag=True, help="Recompute every stage instead of reusing them.")
+def demo(out: Path, seed: int, encounters: int, fresh: bool) -> None:
+    """Run the pipeline end to end on small embedded defaults; write report.html.
 
     Imports a real ADS-B sample, generates a small JSBSim dataset, trains and
-    evaluates every predictor (Table 2), and estimates collision risk over an
-    encounter; the last line names the summary file.
+    evaluates every predictor (Table 2), estimates collision risk over an
+    encounter (dispersion cones), flies one avoidance closed-loop and runs a
+    small campaign of both of the paper's methods at three noise levels
+    (Table 3). A re-run in the same folder reuses the stages whose settings
+    have not changed. The last line names the report.
 
     \b
     Example:
       muas demo --out muas-demo
     """
+    check_output_directory(out, "summary.md")
+    if encounters < 1:
+        raise MuasInputError(f"--encounters must be >= 1, got {encounters}")
 
     def stage(name: str) -> None:
         click.echo(f"muas demo: {name}", err=True)
 
-    result = run_demo(DemoSettings(out_dir=out, seed=seed), stage)
-    click.echo(f"demo output: {result.summary}")
+    settings = DemoSettings(out_dir=out, seed=seed, encounters=encounters)
+    total = encounters * len(settings.noise_levels) * len(settings.methods)
+    with progress_bar("campaign runs", total) as advance:
+        seen = [0]
+
+        def progress(done: int, _total: int) -> None:
+            advance(done - seen[0])
+            seen[0] = done
+            if done % max(1, total // 10) == 0:
+                click.echo(f"muas demo:   campaign {done}/{_total} runs", err=True)
+
+        result = run_demo(settings, stage, fresh=fresh, progress=progress)
+    click.echo(f"report: {result.report}")

@@ -32,7 +32,7 @@ from muas.simulation import (
 from muas.simulation import simulate as simulate_run
 from muas.simulation.campaign import CHECKPOINT, MARKER, in_loop_predictor, prepare_folder
 from muas.simulation.encounters import Encounter, Scenario
-from muas.simulation.run import RunRecord
+from muas.simulation.run import record_table
 from muas.simulation.table3 import TABLE3_COLUMNS
 
 log = logging.getLogger("muas")
@@ -49,38 +49,6 @@ DEFAULT_SCENARIO = Scenario(
     seed=0,
 )
 """SPEC §7's example: a head-on at 70 m/s closing, 5 m miss, 40 s."""
-
-
-def record_table(record: RunRecord) -> TrajectoryTable:
-    """Both aircraft as a trajectory table, with the UAV's per-step risk and mode."""
-    t = record.t
-    velocity_b = np.gradient(record.intruder, t, axis=0)
-    common = {
-        "p_step": record.p_step,
-        "p_total": record.p_total,
-        "alert": record.alert.astype(int),
-        "mode": record.mode,
-    }
-    own = pd.DataFrame(
-        {
-            "traj_id": "uav",
-            "t": t,
-            **dict(zip(("x", "y", "z", "vx", "vy", "vz"), record.own.T, strict=True)),
-            "role": "unmanned",
-            **common,
-        }
-    )
-    intruder = pd.DataFrame(
-        {
-            "traj_id": "intruder",
-            "t": t,
-            **dict(zip(("x", "y", "z"), record.intruder.T, strict=True)),
-            **dict(zip(("vx", "vy", "vz"), velocity_b.T, strict=True)),
-            "role": "manned",
-            **common,
-        }
-    )
-    return TrajectoryTable.from_frame(pd.concat([own, intruder], ignore_index=True))
 
 
 @click.command("simulate")
@@ -298,4 +266,4 @@ def _intruder_dataset(data: Path | None, out: Path, seed: int) -> TrajectoryTabl
     return table
 
 
-__all__ = ["CHECKPOINT", "campaign", "record_table", "simulate"]
+__all__ = ["CHECKPOINT", "campaign", "simulate"]

@@ -117,8 +117,12 @@ def run_seed(seed: int, index: int, noise_sigma_m: float) -> int:
 @cache
 def _learned(model_dir: str) -> dict[str, Predictor]:
     # One load per worker process: a bundle is read once, then reused by every run.
+    import torch
+
     from muas.prediction.store import load_bundle
 
+    # One thread per worker: the campaign's parallelism is its processes.
+    torch.set_num_threads(1)
     return load_bundle(model_dir).predictors
 
 
@@ -220,7 +224,9 @@ def run_local(
         return
     attempts: dict[int, int] = {}
     pending = list(range(len(tasks)))
-    context = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
+    # Spawned workers: forking a parent that has run PyTorch (a learned predictor
+    # loaded to check --model-dir) deadlocks the children in its thread pools.
+    context = multiprocessing.get_context("spawn")
     while pending:
         broken: list[int] = []
         with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:

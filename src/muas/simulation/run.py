@@ -7,8 +7,10 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from muas.control import AvoidanceSettings, make_controller, step_state, uav_preset
+from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
 from muas.prediction.base import FloatArray, Predictor
 from muas.risk.tdc import TdcSettings
@@ -228,3 +230,35 @@ def simulate(
 
 def with_tdc(settings: SimulationSettings, **changes: Any) -> SimulationSettings:
     return replace(settings, tdc=replace(settings.tdc, **changes))
+
+
+def record_table(record: RunRecord) -> TrajectoryTable:
+    """Both aircraft as a trajectory table, with the UAV's per-step risk and mode."""
+    t = record.t
+    velocity_b = np.gradient(record.intruder, t, axis=0)
+    common = {
+        "p_step": record.p_step,
+        "p_total": record.p_total,
+        "alert": record.alert.astype(int),
+        "mode": record.mode,
+    }
+    own = pd.DataFrame(
+        {
+            "traj_id": "uav",
+            "t": t,
+            **dict(zip(("x", "y", "z", "vx", "vy", "vz"), record.own.T, strict=True)),
+            "role": "unmanned",
+            **common,
+        }
+    )
+    intruder = pd.DataFrame(
+        {
+            "traj_id": "intruder",
+            "t": t,
+            **dict(zip(("x", "y", "z"), record.intruder.T, strict=True)),
+            **dict(zip(("vx", "vy", "vz"), velocity_b.T, strict=True)),
+            "role": "manned",
+            **common,
+        }
+    )
+    return TrajectoryTable.from_frame(pd.concat([own, intruder], ignore_index=True))

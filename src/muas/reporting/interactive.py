@@ -1,0 +1,307 @@
+"""Interactive figures (plotly) for report.html: the same content as the PNGs, explorable.
+
+Each function returns a :class:`plotly.graph_objects.Figure`; positions are
+metres ENU, times seconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import plotly.graph_objects as go
+
+from muas.data.table import TrajectoryTable
+from muas.prediction.base import FloatArray
+from muas.risk.tdc import Cones
+
+CLASS_COLOURS = {
+    "level": "#1f77b4",
+    "circling": "#ff7f0e",
+    "s_turn": "#2ca02c",
+    "dive": "#d62728",
+    "roll": "#9467bd",
+}
+MODEL_COLOURS = {
+    "cv": "#7f7f7f",
+    "ctr": "#bcbd22",
+    "ekf": "#17becf",
+    "cnn": "#ff7f0e",
+    "lstm": "#2ca02c",
+    "ekf-lstm": "#d62728",
+}
+_SCENE = {
+    "xaxis_title": "east [m]",
+    "yaxis_title": "north [m]",
+    "zaxis_title": "up [m]",
+    "aspectmode": "data",
+}
+
+
+def _layout(figure: go.Figure, title: str, three_d: bool = True) -> go.Figure:
+    figure.update_layout(
+        title=title,
+        height=520,
+        margin={"l": 10, "r": 10, "t": 40, "b": 10},
+        legend={"font": {"size": 10}},
+        template="plotly_white",
+    )
+    if three_d:
+        figure.update_layout(scene=_SCENE)
+    return figure
+
+
+def samples_3d(table: TrajectoryTable, per_class: int = 2) -> go.Figure:
+    """A few trajectories of every maneuver class."""
+    figure = go.Figure()
+    frame = table.frame
+    classes = sorted(frame["maneuver"].dropna().unique()) if "maneuver" in frame else [""]
+    for label in classes:
+        ids = sorted(frame.loc[frame["maneuver"] == label, "traj_id"].unique())[:per_class]
+        for k, traj_id in enumerate(ids):
+            xyz = table.positions(traj_id)
+            figure.add_trace(
+                go.Scatter3d(
+                    x=xyz[:, 0],
+                    y=xyz[:, 1],
+                    z=xyz[:, 2],
+                    mode="lines",
+                    name=str(label),
+                    legendgroup=str(label),
+                    showlegend=k == 0,
+                    line={"color": CLASS_COLOURS.get(str(label), "#333"), "width": 4},
+                )
+            )
+    return _layout(figure, "Generated six-degree-of-freedom trajectories (JSBSim)")
+
+
+def prediction_3d(
+    history: FloatArray, truth: FloatArray, forecasts: Mapping[str, FloatArray], title: str
+) -> go.Figure:
+    """History (L, 3), true future (H, 3) and each model's forecast (H, 3)."""
+    figure = go.Figure()
+    figure.add_trace(
+        go.Scatter3d(
+            x=history[:, 0],
+            y=history[:, 1],
+            z=history[:, 2],
+            mode="lines+markers",
+            name="history",
+            line={"color": "black", "width": 4},
+            marker={"size": 2},
+        )
+    )
+    future = np.vstack([history[-1:], truth])
+    figure.add_trace(
+        go.Scatter3d(
+            x=future[:, 0],
+            y=future[:, 1],
+            z=future[:, 2],
+            mode="lines+markers",
+            name="truth",
+            line={"color": "black", "width": 4, "dash": "dash"},
+            marker={"size": 2},
+        )
+    )
+    for name, path in forecasts.items():
+        p = np.vstack([history[-1:], path])
+        figure.add_trace(
+            go.Scatter3d(
+                x=p[:, 0],
+                y=p[:, 1],
+                z=p[:, 2],
+                mode="lines",
+                name=name,
+                line={"color": MODEL_COLOURS.get(name, "#333"), "width": 3},
+            )
+        )
+    return _layout(figure, title)
+
+
+def _ring(centre: FloatArray, basis: FloatArray, radius: float, n: int = 32) -> FloatArray:
+    angle = np.linspace(0, 2 * np.pi, n)
+    ring: FloatArray = centre + radius * (
+        np.cos(angle)[:, None] * basis[0] + np.sin(angle)[:, None] * basis[1]
+    )
+    return ring
+
+
+def cones_3d(
+    cones: Mapping[str, tuple[Cones, FloatArray]], colours: Mapping[str, str], title: str
+) -> go.Figure:
+    """Dispersion cones (single cones) as translucent surfaces with their forecast paths."""
+    figure = go.Figure()
+    for label, (cone, path) in cones.items():
+        colour = colours.get(label, "#333")
+        levels = cone.radius.shape[-1]
+        rings = [cone.vertex[None, :].repeat(32, axis=0)] + [
+            _ring(
+                cone.vertex + cone.length * (i + 1) / levels * cone.axis,
+                cone.basis,
+                float(cone.radius[i]),
+            )
+            for i in range(levels)
+        ]
+        grid = np.stack(rings)  # (levels + 1, 32, 3)
+        figure.add_trace(
+            go.Surface(
+                x=grid[..., 0],
+                y=grid[..., 1],
+                z=grid[..., 2],
+                opacity=0.25,
+                showscale=False,
+                colorscale=[[0, colour], [1, colour]],
+                name=f"{label} cone",
+                showlegend=True,
+            )
+        )
+        figure.add_trace(
+            go.Scatter3d(
+                x=path[:, 0],
+                y=path[:, 1],
+                z=path[:, 2],
+                mode="lines",
+                name=f"{label} forecast",
+                line={"color": colour, "width": 5},
+            )
+        )
+    return _layout(figure, title)
+
+
+def probability_2d(
+    t: FloatArray,
+    p_step: FloatArray,
+    p_total: FloatArray,
+    threshold: float,
+    distance_m: FloatArray | None = None,
+) -> go.Figure:
+    """P_c and P_total over time with the threshold (like the paper's Figure 11)."""
+    figure = go.Figure()
+    figure.add_trace(go.Scatter(x=t, y=p_step, mode="lines+markers", name="P_c (now)"))
+    figure.add_trace(go.Scatter(x=t, y=p_total, mode="lines", name="P_total (next k steps)"))
+    figure.add_hline(
+        y=threshold,
+        line_dash="dash",
+        line_color="red",
+        annotation_text=f"alert threshold {threshold:g}",
+    )
+    if distance_m is not None:
+        figure.add_trace(
+            go.Scatter(
+                x=t,
+                y=distance_m,
+                mode="lines",
+                name="true separation [m]",
+                yaxis="y2",
+                line={"color": "grey"},
+            )
+        )
+        figure.update_layout(
+            yaxis2={"title": "separation [m]", "overlaying": "y", "side": "right", "type": "log"}
+        )
+    figure.update_layout(
+        xaxis_title="time [s]", yaxis_title="probability", yaxis_range=[-0.02, 1.02]
+    )
+    return _layout(figure, "Collision probability over time (TDC)", three_d=False)
+
+
+def avoidance_3d(
+    own: FloatArray, nominal: FloatArray, intruder: FloatArray, avoiding: np.ndarray, title: str
+) -> go.Figure:
+    """Flown, nominal and intruder paths (T, 3) with the avoidance stretch (like Figure 12)."""
+    figure = go.Figure()
+    figure.add_trace(
+        go.Scatter3d(
+            x=nominal[:, 0],
+            y=nominal[:, 1],
+            z=nominal[:, 2],
+            mode="lines",
+            name="UAV nominal",
+            line={"color": "black", "width": 2, "dash": "dash"},
+        )
+    )
+    figure.add_trace(
+        go.Scatter3d(
+            x=own[:, 0],
+            y=own[:, 1],
+            z=own[:, 2],
+            mode="lines",
+            name="UAV flown",
+            line={"color": "#1f77b4", "width": 4},
+        )
+    )
+    masked = np.where(avoiding[:, None], own, np.nan)
+    figure.add_trace(
+        go.Scatter3d(
+            x=masked[:, 0],
+            y=masked[:, 1],
+            z=masked[:, 2],
+            mode="lines",
+            name="avoiding",
+            line={"color": "#ff7f0e", "width": 8},
+        )
+    )
+    figure.add_trace(
+        go.Scatter3d(
+            x=intruder[:, 0],
+            y=intruder[:, 1],
+            z=intruder[:, 2],
+            mode="lines",
+            name="intruder",
+            line={"color": "#d62728", "width": 4},
+        )
+    )
+    i = int(np.argmin(np.linalg.norm(own - intruder, axis=1)))
+    pair = np.stack([own[i], intruder[i]])
+    figure.add_trace(
+        go.Scatter3d(
+            x=pair[:, 0],
+            y=pair[:, 1],
+            z=pair[:, 2],
+            mode="lines+markers",
+            name=f"closest {np.linalg.norm(pair[0] - pair[1]):.1f} m",
+            line={"color": "magenta", "width": 3},
+        )
+    )
+    return _layout(figure, title)
+
+
+def separation_2d(
+    t: FloatArray, distance_m: FloatArray, collision_m: float, p_step: FloatArray
+) -> go.Figure:
+    figure = go.Figure()
+    figure.add_trace(go.Scatter(x=t, y=distance_m, mode="lines", name="3-D separation [m]"))
+    figure.add_hline(
+        y=collision_m,
+        line_dash="dash",
+        line_color="red",
+        annotation_text=f"collision {collision_m:g} m",
+    )
+    finite = np.isfinite(p_step)
+    figure.add_trace(
+        go.Scatter(
+            x=t[finite],
+            y=p_step[finite],
+            mode="lines",
+            name="P_c",
+            yaxis="y2",
+            line={"color": "green"},
+        )
+    )
+    figure.update_layout(
+        xaxis_title="time [s]",
+        yaxis_title="separation [m]",
+        yaxis_type="log",
+        yaxis2={"title": "P_c", "overlaying": "y", "side": "right", "range": [-0.02, 1.02]},
+    )
+    return _layout(figure, "Separation and collision probability during the encounter", False)
+
+
+__all__ = [
+    "avoidance_3d",
+    "cones_3d",
+    "prediction_3d",
+    "probability_2d",
+    "samples_3d",
+    "separation_2d",
+]
