@@ -17,8 +17,8 @@ from muas.prediction.base import Predictor
 from muas.prediction.priors import physical_predictor
 from muas.prediction.store import load_bundle
 from muas.reporting.figures import cones_figure, probability_figure, save_figure
-from muas.risk import Cones, TdcEstimator, TdcSettings, build_cones, sample_cones
-from muas.risk.encounter import encounter_risk
+from muas.risk import TdcEstimator, TdcSettings
+from muas.risk.encounter import cones_at, encounter_risk
 
 log = logging.getLogger("muas")
 
@@ -141,15 +141,11 @@ def risk(
         "max_p_total_at_s": float(result.t[worst]),
         "min_distance_m": float(result.true_distance_m.min()),
     }
-    cones = []
-    for label, colour, path, rmse in (
-        ("own", "tab:blue", result.path_own[worst], result.rmse_own[worst]),
-        ("intruder", "tab:red", result.path_intruder[worst], result.rmse_intruder[worst]),
-    ):
-        cone = build_cones(path[None], rmse[None], 0, settings)
-        samples = sample_cones(cone, 200, np.random.default_rng(seed))[0]
-        single = Cones(cone.vertex[0], cone.axis[0], cone.length[0], cone.radius[0], cone.basis[0])
-        cones.append((label, colour, single, path, samples))
+    at_worst = cones_at(result, worst, settings, 200, seed)
+    cones = [
+        (label, colour, *at_worst[label])
+        for label, colour in (("own", "tab:blue"), ("intruder", "tab:red"))
+    ]
     with atomic_directory(out, "risk.csv") as tmp:
         frame.to_csv(tmp / "risk.csv", index=False)
         (tmp / "risk.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")

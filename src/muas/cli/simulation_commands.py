@@ -18,6 +18,7 @@ from muas.data import read_table, write_table
 from muas.data.io import atomic_directory, atomic_path, check_output_directory
 from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
+from muas.prediction.store import load_bundle
 from muas.reporting.figures import avoidance_figure, save_figure
 from muas.reporting.tables import table3_markdown
 from muas.simulation import (
@@ -32,23 +33,18 @@ from muas.simulation import (
 from muas.simulation import simulate as simulate_run
 from muas.simulation.campaign import CHECKPOINT, MARKER, in_loop_predictor, prepare_folder
 from muas.simulation.encounters import Encounter, Scenario
-from muas.simulation.run import record_table
+from muas.simulation.run import record_table, with_tdc
 from muas.simulation.table3 import TABLE3_COLUMNS
 
 log = logging.getLogger("muas")
 
-DEFAULT_SCENARIO = Scenario(
-    Encounter(
-        "head-on",
-        np.array([0.0, 0.0, 300.0]),
-        np.array([20.0, 0.0, 0.0]),
-        np.array([1500.0, 5.0, 300.0]) + np.arange(401)[:, None] * 0.1 * np.array([-50.0, 0, 0]),
-        0.1,
-    ),
-    noise_sigma_m=1.0,
-    seed=0,
-)
-"""SPEC §7's example: a head-on at 70 m/s closing, 5 m miss, 40 s."""
+
+def default_scenario() -> Scenario:
+    """SPEC §7's example: a head-on at 70 m/s closing, 5 m miss, 40 s, σ = 1 m."""
+    t = np.arange(401)[:, None] * 0.1
+    intruder = np.array([1500.0, 5.0, 300.0]) + t * np.array([-50.0, 0.0, 0.0])
+    own = (np.array([0.0, 0.0, 300.0]), np.array([20.0, 0.0, 0.0]))
+    return Scenario(Encounter("head-on", *own, intruder, 0.1), noise_sigma_m=1.0, seed=0)
 
 
 @click.command("simulate")
@@ -89,7 +85,7 @@ def simulate(
     """
     check_output_directory(out, "metrics.json")
     parsed = parse_method(method)
-    chosen = DEFAULT_SCENARIO if scenario is None else load_scenario(scenario)
+    chosen = default_scenario() if scenario is None else load_scenario(scenario)
     sigma = chosen.noise_sigma_m if noise is None else noise
     if not (math.isfinite(sigma) and 0 <= sigma <= 100):
         raise MuasInputError(f"--noise must be in [0, 100] m, got {sigma}")
@@ -200,10 +196,6 @@ def campaign(
       muas campaign --encounters 200 --noise 0.5,1,2 --methods mpc,vo-mpc,vo-mpc-alert \\
           --out table3/ --jobs 2
     """
-    from dataclasses import replace
-
-    from muas.simulation.run import with_tdc
-
     check_output_directory(out, MARKER)
     if jobs is not None and jobs < 1:
         raise MuasInputError(f"--jobs must be >= 1, got {jobs}")
@@ -219,9 +211,7 @@ def campaign(
         simulation=simulation,
     )
     if model_dir is not None:
-        in_loop_predictor(
-            replace(parse_method(method_list[0]), predictor="ekf-lstm"), settings.model_dir
-        )
+        load_bundle(model_dir)  # a bad --model-dir fails now, with its message
     if fresh and (out / MARKER).exists():
         shutil.rmtree(out)
     prepare_folder(settings, out)

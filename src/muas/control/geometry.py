@@ -116,19 +116,7 @@ def outside_cone(
     return result
 
 
-def closest_approach(
-    relative_position: FloatArray, relative_velocity: FloatArray
-) -> tuple[float, float]:
-    """Time (s, ≥ 0) and distance (m) of closest approach for straight motion (3,), (3,)."""
-    speed_sq = float(relative_velocity @ relative_velocity)
-    if speed_sq < 1e-12:
-        return 0.0, float(np.linalg.norm(relative_position))
-    t = max(0.0, float(relative_position @ relative_velocity) / speed_sq)
-    return t, float(np.linalg.norm(relative_position - t * relative_velocity))
-
-
 __all__ = [
-    "closest_approach",
     "distance_rows",
     "lemma1_margin",
     "outside_cone",

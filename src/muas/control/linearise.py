@@ -44,6 +44,28 @@ class Rows:
         return max(worst_d, 0.0), max(worst_v, 0.0)
 
 
+def localise(
+    problem: ControlProblem, guess_states: FloatArray
+) -> tuple[ControlProblem, FloatArray, FloatArray]:
+    """The problem and guess with positions relative to the UAV's current position.
+
+    Returns (local problem, local guess (N+1, 6), origin (6,) to add back to states):
+    both solvers work in this frame, which keeps them well scaled anywhere.
+    """
+    origin = np.concatenate([problem.state[:3], np.zeros(3)])
+    intruder = None
+    if problem.intruder_positions is not None:
+        intruder = problem.intruder_positions - problem.state[:3]
+    local = ControlProblem(
+        problem.state - origin,
+        problem.reference - origin,
+        intruder,
+        problem.velocity_covariance,
+        problem.vo_active,
+    )
+    return local, guess_states - origin, origin
+
+
 def intruder_velocities(positions: FloatArray, dt_s: float) -> FloatArray:
     """Velocities (K, 3) of predicted positions (K, 3) by central differences."""
     velocity = np.empty_like(positions)

@@ -30,7 +30,7 @@ import numpy as np
 
 from muas.control.base import AvoidanceSettings, ControlProblem, PlanningController
 from muas.control.geometry import FloatArray
-from muas.control.linearise import constraint_rows
+from muas.control.linearise import constraint_rows, localise
 from muas.control.model import UavModel, transition
 
 _INF = 1e20
@@ -132,16 +132,8 @@ class IpoptController(PlanningController):
         self, problem: ControlProblem, guess_states: FloatArray, guess_controls: FloatArray
     ) -> tuple[FloatArray, FloatArray, str, int, bool]:
         n = self._n
-        origin = np.concatenate([problem.state[:3], np.zeros(3)])
-        state = problem.state - origin
-        reference = problem.reference - origin
-        guess = guess_states - origin
-        intruder = None
-        if problem.intruder_positions is not None:
-            intruder = problem.intruder_positions - problem.state[:3]
-        local = ControlProblem(
-            state, reference, intruder, problem.velocity_covariance, problem.vo_active
-        )
+        local, guess, origin = localise(problem, guess_states)
+        state, reference = local.state, local.reference
         rows = constraint_rows(local, guess, self._model, self.settings, self.vo)
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
         lbx, ubx = self._lbx.copy(), self._ubx.copy()

@@ -27,7 +27,7 @@ import scipy.sparse as sp
 
 from muas.control.base import AvoidanceSettings, ControlProblem, PlanningController
 from muas.control.geometry import FloatArray
-from muas.control.linearise import constraint_rows
+from muas.control.linearise import constraint_rows, localise
 from muas.control.model import OCTAGON_FACE, UavModel, transition
 
 _INF = 1e30
@@ -226,16 +226,8 @@ class OsqpController(PlanningController):
         self, problem: ControlProblem, guess_states: FloatArray, guess_controls: FloatArray
     ) -> tuple[FloatArray, FloatArray, str, int, bool]:
         n = self._n
-        origin = np.concatenate([problem.state[:3], np.zeros(3)])
-        state = problem.state - origin
-        reference = problem.reference - origin
-        guess = guess_states - origin
-        intruder = None
-        if problem.intruder_positions is not None:
-            intruder = problem.intruder_positions - problem.state[:3]
-        local = ControlProblem(
-            state, reference, intruder, problem.velocity_covariance, problem.vo_active
-        )
+        local, guess, origin = localise(problem, guess_states)
+        state, reference = local.state, local.reference
         rows = constraint_rows(local, guess, self._model, self.settings, self.vo)
 
         q = self._q_base.copy()

@@ -33,7 +33,7 @@ class KinematicIntruder:
         t = np.asarray(t, dtype=float)
         p0, v = np.asarray(self.position, float), np.asarray(self.velocity, float)
         omega = math.radians(self.turn_rate_dps)
-        if abs(omega) < 1e-9:
+        if abs(omega) < 1e-6:  # rad/s: straight within float precision
             straight: FloatArray = p0 + t[:, None] * v
             return straight
         c, s = np.cos(omega * t), np.sin(omega * t)

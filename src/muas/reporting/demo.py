@@ -39,6 +39,7 @@ from muas.data.generate import GenerationSettings, generate_dataset
 from muas.data.io import atomic_path
 from muas.data.resample import resample_table
 from muas.data.samples import sample_path
+from muas.data.windows import Windows
 from muas.prediction.evaluation import evaluation_windows, forecast_all, table2
 from muas.prediction.pipeline import TrainingPlan, train_models
 from muas.prediction.store import load_bundle, save_bundle
@@ -49,13 +50,13 @@ from muas.reporting.figures import (
     plot_class_samples,
     prediction_figures,
     probability_figure,
-    representative_window,
+    representative_windows,
     save_figure,
 )
 from muas.reporting.report import ReportSection, render_report, table2_html, table3_html
 from muas.reporting.tables import table2_markdown, table3_markdown
-from muas.risk import Cones, TdcEstimator, TdcSettings, build_cones, sample_cones
-from muas.risk.encounter import encounter_risk
+from muas.risk import Cones, TdcEstimator, TdcSettings
+from muas.risk.encounter import cones_at, encounter_risk
 from muas.simulation import (
     CampaignSettings,
     EncounterSampler,
@@ -161,10 +162,6 @@ def demo_encounter(table: TrajectoryTable, seed: int) -> TrajectoryTable:
     return TrajectoryTable.from_frame(
         pd.concat([uav, intruder], ignore_index=True), table.origin, {"source": "demo encounter"}
     )
-
-
-def _single(cones: Cones) -> Cones:
-    return Cones(cones.vertex[0], cones.axis[0], cones.length[0], cones.radius[0], cones.basis[0])
 
 
 def run_demo(
@@ -324,15 +321,12 @@ def run_demo(
     return DemoResult(out_dir=out, summary=summary, report=report, reused=tuple(reused))
 
 
-def _save_prediction_examples(forecasts: dict[str, np.ndarray], windows: Any, path: Path) -> None:
+def _save_prediction_examples(
+    forecasts: dict[str, np.ndarray], windows: Windows, path: Path
+) -> None:
     """One representative held-out window per class (median CV error): the report's 3-D plots."""
-    labels = windows.maneuvers.astype(str)
-    reference = forecasts.get("cv", next(iter(forecasts.values())))
     arrays: dict[str, np.ndarray] = {}
-    for label in sorted(set(labels)):
-        index = np.flatnonzero(labels == label)
-        errors = np.linalg.norm(reference[index] - windows.future[index], axis=-1).mean(axis=1)
-        i = int(index[representative_window(errors)])
+    for label, i in representative_windows(forecasts, windows).items():
         arrays[f"{label}|history"] = windows.history[i]
         arrays[f"{label}|truth"] = windows.future[i]
         for name, f in forecasts.items():
@@ -374,13 +368,9 @@ def _risk_stage(out: Path, dataset: TrajectoryTable, seed: int, tdc: TdcSettings
     worst = int(np.argmax(estimate.p_total))
     arrays: dict[str, np.ndarray] = {"t": np.array([risk.t[worst]])}
     matplotlib_cones = []
-    for label, colour, path, rmse in (
-        ("UAV", "tab:blue", risk.path_own[worst], risk.rmse_own[worst]),
-        ("intruder", "tab:red", risk.path_intruder[worst], risk.rmse_intruder[worst]),
-    ):
-        cone = build_cones(path[None], rmse[None], 0, tdc)
-        samples = sample_cones(cone, 200, np.random.default_rng(seed))[0]
-        single = _single(cone)
+    at_worst = cones_at(risk, worst, tdc, 200, seed)
+    for label, colour, key in (("UAV", "tab:blue", "own"), ("intruder", "tab:red", "intruder")):
+        single, path, samples = at_worst[key]
         matplotlib_cones.append((label, colour, single, path, samples))
         for field_name in ("vertex", "axis", "length", "radius", "basis"):
             arrays[f"{label}|{field_name}"] = np.asarray(getattr(single, field_name))

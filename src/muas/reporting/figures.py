@@ -98,21 +98,26 @@ def representative_window(errors: FloatArray) -> int:
     return int(order[len(order) // 2])
 
 
-def prediction_figures(
-    forecasts: Mapping[str, FloatArray], windows: Windows, folder: Path
-) -> list[Path]:
-    """One :func:`prediction_figure` per maneuver class, ``folder/prediction_<class>.png``.
-
-    The window shown is the one with the median constant-velocity error of its
-    class (the first model's when there is no ``cv``).
-    """
+def representative_windows(forecasts: Mapping[str, FloatArray], windows: Windows) -> dict[str, int]:
+    """Per maneuver class, the window with the median constant-velocity error of its class
+    (the first model's when there is no ``cv``)."""
     labels = windows.maneuvers.astype(str)
     reference = forecasts.get("cv", next(iter(forecasts.values())))
-    paths = []
+    chosen = {}
     for label in sorted(set(labels)):
         index = np.flatnonzero(labels == label)
         errors = np.linalg.norm(reference[index] - windows.future[index], axis=-1).mean(axis=1)
-        i = int(index[representative_window(errors)])
+        chosen[label] = int(index[representative_window(errors)])
+    return chosen
+
+
+def prediction_figures(
+    forecasts: Mapping[str, FloatArray], windows: Windows, folder: Path
+) -> list[Path]:
+    """One :func:`prediction_figure` per maneuver class, ``folder/prediction_<class>.png``,
+    of the :func:`representative_windows`."""
+    paths = []
+    for label, i in representative_windows(forecasts, windows).items():
         figure = prediction_figure(
             windows.history[i],
             windows.future[i],

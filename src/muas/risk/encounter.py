@@ -19,7 +19,7 @@ from muas.data.windows import at_step
 from muas.errors import MuasInputError
 from muas.prediction.base import Forecast, Predictor
 from muas.risk.base import RiskEstimator
-from muas.risk.tdc import FloatArray, RiskEstimate
+from muas.risk.tdc import Cones, FloatArray, RiskEstimate, TdcSettings, build_cones, sample_cones
 
 
 @dataclass(frozen=True)
@@ -114,3 +114,22 @@ def encounter_risk(
         rmse_intruder=rmse_intruder,
         true_distance_m=distance,
     )
+
+
+def cones_at(
+    result: EncounterRisk, index: int, settings: TdcSettings, samples: int, seed: int
+) -> dict[str, tuple[Cones, FloatArray, FloatArray]]:
+    """The ``own`` and ``intruder`` cones starting at estimate ``index`` (for figures):
+    each (single cone, forecast path (S, 3), sampled points (samples, N, 3))."""
+    cones = {}
+    for label, path, rmse in (
+        ("own", result.path_own[index], result.rmse_own[index]),
+        ("intruder", result.path_intruder[index], result.rmse_intruder[index]),
+    ):
+        batch = build_cones(path[None], rmse[None], 0, settings)
+        points = sample_cones(batch, samples, np.random.default_rng(seed))[0]
+        single = Cones(
+            batch.vertex[0], batch.axis[0], batch.length[0], batch.radius[0], batch.basis[0]
+        )
+        cones[label] = (single, path, points)
+    return cones

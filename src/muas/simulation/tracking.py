@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from muas.control.scenarios import KinematicIntruder
 from muas.prediction.base import FloatArray
 from muas.prediction.ekf import MEASUREMENT, STATE_SIZE, ca_transition, kf_predict, kf_update
 
@@ -94,11 +95,4 @@ def turn_extrapolation(state: FloatArray, times: FloatArray) -> FloatArray:
     t = np.asarray(times, dtype=float)
     omega = 0.0 if speed_sq < 1.0 else float(v[0] * a[1] - v[1] * a[0]) / speed_sq
     omega = float(np.clip(omega, -MAX_TURN_RATE_RPS, MAX_TURN_RATE_RPS))
-    if abs(omega) < 1e-6:
-        straight: FloatArray = p + t[:, None] * v
-        return straight
-    c, s = np.cos(omega * t), np.sin(omega * t)
-    dx = (v[0] * s - v[1] * (1 - c)) / omega
-    dy = (v[1] * s + v[0] * (1 - c)) / omega
-    turning: FloatArray = p + np.column_stack([dx, dy, v[2] * t])
-    return turning
+    return KinematicIntruder(p, v, math.degrees(omega)).positions(t)
