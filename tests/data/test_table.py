@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -146,3 +148,11 @@ def test_numeric_ids_become_strings() -> None:
     frame = straight_frame().assign(traj_id=lambda f: (f["traj_id"] == "T1").astype(int))
     table = TrajectoryTable.from_frame(frame)
     assert table.traj_ids == ["0", "1"]
+
+
+def test_written_files_get_the_ordinary_mode(tmp_path: Path) -> None:
+    # Atomic writes go through a private temporary file; the result must not stay private.
+    path = write_table(TrajectoryTable.from_frame(straight_frame()), tmp_path / "t.parquet")
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask

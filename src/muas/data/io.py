@@ -27,11 +27,20 @@ def _prepare_file(path: Path) -> None:
         raise MuasInputError(f"cannot write {path}: it is a folder")
 
 
+def _default_mode() -> int:
+    """The mode a plain ``open(path, "w")`` would give: 0o666 less the umask."""
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def _temporary_file(path: Path) -> Path:
     try:
         fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:
         raise MuasInputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+    # mkstemp makes the file private (0600); the result is an ordinary output file.
+    os.fchmod(fd, _default_mode())
     os.close(fd)
     return Path(name)
 
