@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from muas.data import GeodeticOrigin, TableError, TrajectoryTable, read_table, write_table
+from muas.data.io import atomic_directory
 from muas.data.table import sidecar_path, validate_frame
 from tests.conftest import straight_frame
 
@@ -156,3 +157,11 @@ def test_written_files_get_the_ordinary_mode(tmp_path: Path) -> None:
     umask = os.umask(0o022)
     os.umask(umask)
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+
+
+def test_output_folders_get_the_ordinary_mode(tmp_path: Path) -> None:
+    with atomic_directory(tmp_path / "out", "marker.txt") as folder:
+        (folder / "marker.txt").write_text("x")
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "out").stat().st_mode) == 0o777 & ~umask

@@ -56,9 +56,10 @@ def default_scenario() -> Scenario:
 )
 @click.option(
     "--method",
-    default="vo-mpc",
+    default="vo-mpc-alert",
     show_default=True,
-    help="none, mpc, vo-mpc, vo-mpc-alert or mpc-long, optionally :PREDICTOR.",
+    help="none, mpc, vo-mpc (the paper's), vo-mpc-alert (the best measured) or mpc-long, "
+    "optionally :PREDICTOR.",
 )
 @click.option("--noise", type=float, default=None, help="Measurement σ (m); overrides the file.")
 @click.option("--seed", type=int, default=None, help="Noise seed; overrides the file.")

@@ -27,11 +27,11 @@ def _prepare_file(path: Path) -> None:
         raise MuasInputError(f"cannot write {path}: it is a folder")
 
 
-def _default_mode() -> int:
-    """The mode a plain ``open(path, "w")`` would give: 0o666 less the umask."""
+def _default_mode(base: int = 0o666) -> int:
+    """The mode a plain ``open(path, "w")`` (0o666) or ``mkdir`` (0o777) would give."""
     umask = os.umask(0o022)
     os.umask(umask)
-    return 0o666 & ~umask
+    return base & ~umask
 
 
 def _temporary_file(path: Path) -> Path:
@@ -97,6 +97,8 @@ def atomic_directory(path: Path, marker: str) -> Iterator[Path]:
     path = Path(path)
     check_output_directory(path, marker)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    # mkdtemp makes the folder private (0700); the result is an ordinary output folder.
+    tmp.chmod(_default_mode(0o777))
     try:
         yield tmp
         if path.exists():
