@@ -145,9 +145,10 @@ class IpoptController(PlanningController):
         ubx[vz] = np.maximum(ubx[vz], state[5] - reach * m.max_accel_vertical_mps2)
         speed = float(np.hypot(state[3], state[4]))
         a_h = min(m.horizontal_accel_limit, 1e6)
-        ubg[7 * n : 8 * n] = np.maximum(ubg[7 * n : 8 * n], np.maximum(speed - reach * a_h, 0) ** 2)
-        low = np.where(lbg[7 * n : 8 * n] > -_INF, lbg[7 * n : 8 * n], -_INF)
-        lbg[7 * n : 8 * n] = np.where(low > -_INF, np.minimum(low, (speed + reach * a_h) ** 2), low)
+        speed_rows = slice(7 * n, 8 * n)
+        ubg[speed_rows] = np.maximum(ubg[speed_rows], np.maximum(speed - reach * a_h, 0) ** 2)
+        if m.min_speed_mps > 0:
+            lbg[speed_rows] = np.minimum(lbg[speed_rows], (speed + reach * a_h) ** 2)
         lbg[8 * n : 9 * n] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
         lbg[9 * n :] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
         params = np.concatenate(
