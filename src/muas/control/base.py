@@ -200,7 +200,6 @@ def escape_control(state: FloatArray, intruder: FloatArray | None, model: UavMod
 class PlanningController(ABC):
     """Shared receding-horizon logic: guess, solve, check, fall back."""
 
-    method: str
     solver: str
 
     def __init__(self, model: UavModel, settings: AvoidanceSettings, vo: bool) -> None:

@@ -126,7 +126,6 @@ class IpoptController(PlanningController):
                 np.full(n, _INF),
             ]
         )
-        self._a_np = a_np
 
     def _optimise(
         self, problem: ControlProblem, guess_states: FloatArray, guess_controls: FloatArray

@@ -175,26 +175,25 @@ class OsqpController(PlanningController):
             entry(new_row(0.0, _INF), col, 1.0)
 
         n_rows = len(self._lower)
-        # Map each entry to its slot in the CSC data array, so that Ax updates in place.
+        # The CSC data array lists the entries in its own order: ``_ids`` maps each
+        # slot back to its entry, so that Ax updates in place.
         ids = np.arange(1, len(vals) + 1, dtype=float)
         pattern = sp.csc_matrix((ids, (rows, cols)), shape=(n_rows, n_var))
         pattern.sort_indices()
-        slot = np.empty(len(vals), dtype=int)
-        slot[pattern.data.astype(int) - 1] = np.arange(len(vals))
-        self._slot = slot
+        self._ids = pattern.data.astype(int) - 1
         self._values = np.asarray(vals, dtype=float)
         a_csc = pattern.copy()
-        a_csc.data = self._values[pattern.data.astype(int) - 1]
-        self._ids = pattern.data.astype(int) - 1
+        a_csc.data = self._values[self._ids]
         self._lower_base = np.asarray(self._lower)
         self._upper_base = np.asarray(self._upper)
-        self._a_mat, self._b_mat = a_mat, b_mat
+        self._a_mat = a_mat
         self._speed_slots = np.array(self._speed_entries)
         self._dist_slots = np.array(self._dist_entries)
         self._vo_slots = np.array(self._vo_entries)
         self._dyn_first = np.array(self._dyn_rows[:6])
         self._dist_index = np.array(self._dist_rows)
         self._vo_index = np.array(self._vo_rows)
+        self._speed_index = np.array(self._speed_rows)
         self._q_base = np.zeros(n_var)
         self._q_base[9 * n :] = s.slack_linear
         self._p_mat, self._a_csc = p_mat, a_csc
@@ -245,8 +244,7 @@ class OsqpController(PlanningController):
         upper[self._vel_rows] = np.maximum(upper[self._vel_rows], current - self._vel_reach)
         lower[self._vel_rows] = np.minimum(lower[self._vel_rows], current + self._vel_reach)
         along = rows.speed_direction[:, :2] @ state[3:5]
-        speed_rows = np.asarray(self._speed_rows)
-        lower[speed_rows] = np.minimum(lower[speed_rows], along + self._speed_reach)
+        lower[self._speed_index] = np.minimum(lower[self._speed_index], along + self._speed_reach)
         lower[self._dist_index] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
         lower[self._vo_index] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
         self._solver.update(q=q, l=lower, u=upper, Ax=values[self._ids])

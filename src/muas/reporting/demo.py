@@ -536,7 +536,6 @@ def _write_report(
     sections.append(campaign)
 
     pngs = sorted(str(p.relative_to(out)) for p in (out / "figures").glob("*.png"))
-    pngs.append("run/avoidance.png") if (out / "run" / "avoidance.png").exists() else None
     report_settings = {
         "seed": settings.seed,
         "dataset": f"{settings.per_class} trajectories per class (JSBSim c172x, 60 s at 0.1 s)",

@@ -16,7 +16,7 @@ import math
 import multiprocessing
 import os
 import traceback
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
@@ -126,11 +126,16 @@ def _learned(model_dir: str) -> dict[str, Predictor]:
     return load_bundle(model_dir).predictors
 
 
+def predictor_name(method: Method, model_dir: str | None) -> str:
+    """The in-loop predictor a method uses (see :func:`in_loop_predictor`)."""
+    if method.predictor is not None:
+        return method.predictor
+    return "ekf-lstm" if model_dir is not None else "ctr"
+
+
 def in_loop_predictor(method: Method, model_dir: str | None) -> Predictor:
     """The method's predictor: its suffix, else the trained EKF-LSTM, else ``ctr``."""
-    name = method.predictor
-    if name is None:
-        name = "ekf-lstm" if model_dir is not None else "ctr"
+    name = predictor_name(method, model_dir)
     if name in LEARNED:
         if model_dir is None:
             raise MuasInputError(f"method {method.name!r} needs --model-dir")
@@ -141,19 +146,24 @@ def in_loop_predictor(method: Method, model_dir: str | None) -> Predictor:
     return physical_predictor(name)
 
 
-def run_task(task: Task) -> dict[str, Any]:
-    """Fly one task; any exception becomes a failed row, never a crash."""
-    method = parse_method(task.method)
-    row: dict[str, Any] = {
+def _task_row(task: Task) -> dict[str, Any]:
+    """What identifies a run in its row: the encounter, its geometry, noise, method, seed."""
+    return {
         "encounter": task.encounter.name,
         "index": task.index,
         "kind": task.encounter.kind,
         "noise": task.noise_sigma_m,
         "method": task.method,
-        "predictor": method.predictor or ("ekf-lstm" if task.model_dir else "ctr"),
+        "predictor": predictor_name(parse_method(task.method), task.model_dir),
         "seed": task.seed,
         **{f"geometry_{k}": v for k, v in task.encounter.geometry.items()},
     }
+
+
+def run_task(task: Task) -> dict[str, Any]:
+    """Fly one task; any exception becomes a failed row, never a crash."""
+    method = parse_method(task.method)
+    row = _task_row(task)
     try:
         predictor = in_loop_predictor(method, task.model_dir)
         record = simulate(
@@ -200,15 +210,7 @@ OnRow = Callable[[dict[str, Any]], None]
 
 
 def _failed_row(task: Task, error: str) -> dict[str, Any]:
-    return {
-        "encounter": task.encounter.name,
-        "index": task.index,
-        "kind": task.encounter.kind,
-        "noise": task.noise_sigma_m,
-        "method": task.method,
-        "seed": task.seed,
-        "error": error,
-    }
+    return {**_task_row(task), "error": error}
 
 
 def run_local(
@@ -368,7 +370,3 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     raise TypeError(f"cannot write {type(value).__name__} to the checkpoint")
-
-
-def completed(rows: Iterable[dict[str, Any]]) -> int:
-    return sum(1 for row in rows if row.get("error") is None)
