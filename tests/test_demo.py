@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from muas.data import read_table
-from muas.reporting.demo import STAGES, DemoResult, DemoSettings, run_demo
+from muas.pipeline import STAGES, DemoResult, DemoSettings, run_demo
 
 ARTIFACTS = Path(
     os.environ.get("MUAS_TEST_ARTIFACTS", Path(__file__).parents[1] / "build" / "test-artifacts")

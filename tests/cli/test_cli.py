@@ -37,9 +37,13 @@ def muas(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str
         "campaign",
         "bench",
         "demo",
+        "sample-traffic",
     ],
 )
 def test_every_command_has_help_with_an_example(command: str) -> None:
+    from muas.cli.commands import COMMANDS
+
+    assert command in COMMANDS
     result = muas(command, "--help")
     assert result.returncode == 0
     assert "Example:" in result.stdout
@@ -237,3 +241,11 @@ def test_campaign_refuses_bad_options(tmp_path: Path, args: list[str], message: 
     assert result.returncode == 2
     assert message in result.stderr
     assert not out.exists()
+
+
+def test_the_help_test_covers_every_command() -> None:
+    from muas.cli.commands import COMMANDS
+
+    source = Path(__file__).read_text(encoding="utf-8")
+    missing = [name for name in COMMANDS if f'"{name}",' not in source]
+    assert not missing

@@ -17,7 +17,8 @@ from muas.data import (
     read_table,
     write_table,
 )
-from muas.data.adsb import epoch_seconds, read_state_vectors, reject_jumps
+from muas.data.adsb import reject_jumps
+from muas.data.adsb_read import epoch_seconds, read_state_vectors
 
 SAMPLES = ["rega_zh", "rega_sg", "belevingsvlucht", "ajaccio", "alpi_italiane"]
 

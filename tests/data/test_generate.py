@@ -98,3 +98,16 @@ def test_both_aircraft_fly_every_class() -> None:
     assert report.trajectories == 50
     assert set(table.frame["aircraft"]) == {"c172x", "t6texan2"}
     assert report.given_up == 0
+
+
+def test_the_report_shows_real_numbers_not_placeholders() -> None:
+    from muas.data.generate.dataset import GenerationReport
+
+    report = GenerationReport(trajectories=1, attempts=4)
+    report.reject("dive: lost 120 m, at least 150 m needed")
+    report.reject("airspeed 36 kt left the envelope at t=5.0 s")
+    report.reject("airspeed 31 kt left the envelope at t=7.5 s")
+    lines = report.lines()
+    assert "rejected 1: dive: lost 120 m, at least 150 m needed" in lines
+    assert "rejected 2, e.g. airspeed 36 kt left the envelope at t=5.0 s" in lines
+    assert not any("#" in line for line in lines)

@@ -1,4 +1,4 @@
-"""Trajectory-level splits, windows, Min-Max scaling."""
+"""The window shape, trajectory-level splits, sliding windows."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from muas.data import TableError, TrajectoryTable
-from muas.data.windows import MinMaxScaler, make_windows, split_by_trajectory
+from muas.data.windows import DEFAULT_WINDOW, WindowSpec, make_windows, split_by_trajectory
 
 
 def _table(n_per_class: int = 10, n_points: int = 61, dt: float = 0.1) -> TrajectoryTable:
@@ -79,11 +79,10 @@ def test_too_short_for_any_window() -> None:
         make_windows(_table(2, n_points=61, dt=0.1), step_s=1.0)
 
 
-def test_scaler_round_trip_and_range() -> None:
-    values = np.random.default_rng(0).normal(0, 100, (50, 10, 3))
-    scaler = MinMaxScaler.fit(values)
-    scaled = scaler.transform(values)
-    assert scaled.min() == pytest.approx(0.0)
-    assert scaled.max() == pytest.approx(1.0)
-    np.testing.assert_allclose(scaler.inverse(scaled), values)
-    assert MinMaxScaler.from_dict(scaler.to_dict()) == scaler
+def test_default_window_is_the_papers_and_cuts_windows_of_its_shape() -> None:
+    assert WindowSpec(history=10, horizon=20, step_s=1.0) == DEFAULT_WINDOW
+    assert DEFAULT_WINDOW.span_s == 30.0
+    windows = make_windows(_table(2, n_points=401, dt=0.1))
+    assert windows.history.shape[1:] == (DEFAULT_WINDOW.history, 3)
+    assert windows.future.shape[1:] == (DEFAULT_WINDOW.horizon, 3)
+    assert windows.step_s == DEFAULT_WINDOW.step_s

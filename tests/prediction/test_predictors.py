@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from muas.errors import MuasInputError
-from muas.prediction.base import MODEL_NAMES, Predictor
+from muas.prediction.base import Predictor
 from muas.prediction.ekf import (
     MEASUREMENT,
     EkfSettings,
@@ -17,6 +17,7 @@ from muas.prediction.ekf import (
 )
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.pipeline import ModelBundle
+from muas.prediction.registry import PREDICTORS
 
 
 def _straight(n_steps: int = 30) -> np.ndarray:
@@ -29,7 +30,7 @@ def _turn(n_steps: int = 30, rate: float = 0.05, radius: float = 800.0) -> np.nd
     return np.column_stack([radius * np.sin(rate * t), radius * np.cos(rate * t), 500 + 1.5 * t])
 
 
-@pytest.fixture(params=MODEL_NAMES)
+@pytest.fixture(params=PREDICTORS)
 def predictor(request: pytest.FixtureRequest, small_bundle: ModelBundle) -> Predictor:
     return small_bundle.predictors[request.param]
 

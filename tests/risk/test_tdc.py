@@ -9,7 +9,7 @@ import pytest
 
 from muas.errors import MuasInputError
 from muas.risk import GaussianReference, TdcEstimator, TdcSettings, build_cones, sample_cones
-from muas.risk.tdc import joint
+from muas.risk.base import joint
 
 STEPS = np.arange(21.0)
 RMSE = np.linspace(0.0, 40.0, 21)  # metres, growing along the forecast

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -154,3 +155,31 @@ def test_kill_and_resume_loses_nothing(small_dataset, tmp_path: Path) -> None:  
     ]
     assert table["n"].tolist() == [3, 3]
     assert json.loads((out / "campaign.json").read_text())["settings"]["seed"] == 2
+
+
+def test_different_methods_meet_the_same_measurement_noise(small_dataset) -> None:  # type: ignore[no-untyped-def]
+    # Before its first avoidance step a run's UAV path depends only on the noise it
+    # measured (the tracker feeds the path-following law), so two *different*
+    # methods of the same encounter and noise level fly the same path until then,
+    # and a run with another seed does not.
+    from muas.prediction.priors import physical_predictor
+    from muas.simulation import simulate
+
+    tasks = make_tasks(_settings(methods=("none", "vo-mpc-alert")), small_dataset)
+    first, second = tasks[0], tasks[1]
+    assert first.encounter is second.encounter
+    assert first.method.name != second.method.name
+    assert first.seed == second.seed
+    ctr = physical_predictor("ctr")
+    runs = [
+        simulate(t.encounter, t.method, ctr, t.noise_sigma_m, t.seed, SIMULATION)
+        for t in (first, second)
+    ]
+    avoiding = [i for i, mode in enumerate(runs[1].mode) if mode == "avoid"]
+    assert avoiding
+    assert avoiding[0] > 50
+    until = avoiding[0]
+    np.testing.assert_array_equal(runs[0].own[:until], runs[1].own[:until])
+    assert not np.array_equal(runs[0].own[until + 5 :], runs[1].own[until + 5 :])
+    other = simulate(first.encounter, first.method, ctr, first.noise_sigma_m, first.seed + 1)
+    assert not np.array_equal(other.own[1:until], runs[0].own[1:until])

@@ -10,19 +10,17 @@ import pytest
 from muas.control import DEFAULT, make_controller
 from muas.errors import MuasInputError
 from muas.prediction.priors import physical_predictor
+from muas.safety import SafetyMonitor, StraightPath, WaypointRoute
+from muas.safety.tracking import turn_extrapolation
 from muas.simulation import (
     Encounter,
     EncounterSampler,
-    SafetyMonitor,
-    StraightPath,
     SuiteSettings,
-    WaypointRoute,
     load_scenario,
     parse_method,
     run_metrics,
     simulate,
 )
-from muas.simulation.tracking import turn_extrapolation
 
 CTR = physical_predictor("ctr")
 

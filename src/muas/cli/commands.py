@@ -40,6 +40,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "muas.cli.simulation_commands:campaign",
         "Run many encounters per noise level and method: Table 3.",
     ),
+    "sample-traffic": (
+        "muas.cli.traffic_commands:sample_traffic",
+        "Sample manned-aircraft tracks from an MIT LL encounter model.",
+    ),
     "bench": ("muas.cli.bench_command:bench", "Time muas' operations and write bench.json."),
     "demo": ("muas.cli.demo_command:demo", "Run the pipeline end to end on embedded defaults."),
 }

@@ -17,14 +17,18 @@ from muas.data import (
     summarize,
     write_table,
 )
-from muas.data.adsb import iter_inputs
-from muas.data.generate import AIRFRAMES, MANEUVERS, GenerationSettings, generate_dataset
+from muas.data.adsb_read import ALTITUDE_COLUMNS, iter_inputs
+from muas.data.generate import AIRFRAMES, GenerationSettings, generate_dataset
 from muas.data.io import ensure_writable
 from muas.data.summary import TableSummary
 from muas.data.table import table_format
 from muas.reporting.figures import plot_class_samples
 
 log = logging.getLogger("muas")
+
+# The settings' own defaults are the options' defaults (stated once, in the dataclasses).
+_IMPORT = AdsbImportSettings()
+_GENERATE = GenerationSettings()
 
 
 def _summary_lines(path: str, summary: TableSummary) -> list[str]:
@@ -81,10 +85,12 @@ def info(data: tuple[Path, ...], as_json: bool) -> None:
 @click.option(
     "--out", required=True, type=click.Path(path_type=Path), help="Output table (.parquet or .csv)."
 )
-@click.option("--dt", "dt_s", default=1.0, show_default=True, type=float, help="Output step, s.")
+@click.option(
+    "--dt", "dt_s", default=_IMPORT.dt_s, show_default=True, type=float, help="Output step, s."
+)
 @click.option(
     "--max-gap-steps",
-    default=3,
+    default=_IMPORT.max_gap_steps,
     show_default=True,
     type=int,
     help="Split a track where more than this many steps are missing.",
@@ -92,7 +98,7 @@ def info(data: tuple[Path, ...], as_json: bool) -> None:
 @click.option(
     "--min-duration",
     "min_duration_s",
-    default=30.0,
+    default=_IMPORT.min_duration_s,
     show_default=True,
     type=float,
     help="Drop pieces shorter than this, s.",
@@ -100,15 +106,15 @@ def info(data: tuple[Path, ...], as_json: bool) -> None:
 @click.option(
     "--max-speed",
     "max_speed_mps",
-    default=400.0,
+    default=_IMPORT.max_speed_mps,
     show_default=True,
     type=float,
     help="Reject jumps implying a faster horizontal speed, m/s.",
 )
 @click.option(
     "--altitude",
-    type=click.Choice(["barometric", "geometric"]),
-    default="barometric",
+    type=click.Choice(list(ALTITUDE_COLUMNS)),
+    default=_IMPORT.altitude,
     show_default=True,
     help="Altitude column for z: 'altitude' or 'geoaltitude'.",
 )
@@ -160,21 +166,29 @@ def import_adsb(
     "--out", required=True, type=click.Path(path_type=Path), help="Output table (.parquet or .csv)."
 )
 @click.option(
-    "--per-class", default=100, show_default=True, type=int, help="Trajectories per class."
+    "--per-class",
+    default=_GENERATE.per_class,
+    show_default=True,
+    type=int,
+    help="Trajectories per class.",
 )
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of every random draw.")
-@click.option("--dt", "dt_s", default=0.1, show_default=True, type=float, help="Output step, s.")
+@click.option(
+    "--seed", default=_GENERATE.seed, show_default=True, type=int, help="Seed of every random draw."
+)
+@click.option(
+    "--dt", "dt_s", default=_GENERATE.dt_s, show_default=True, type=float, help="Output step, s."
+)
 @click.option(
     "--duration",
     "duration_s",
-    default=60.0,
+    default=_GENERATE.duration_s,
     show_default=True,
     type=float,
     help="Length of each trajectory, s.",
 )
 @click.option(
     "--jobs",
-    default=0,
+    default=_GENERATE.jobs,
     show_default=True,
     type=int,
     help="Worker processes (0: every core). Does not change the result.",
@@ -183,7 +197,7 @@ def import_adsb(
     "--aircraft",
     "aircraft",
     multiple=True,
-    default=("c172x",),
+    default=_GENERATE.aircraft,
     show_default=True,
     help=f"JSBSim model, repeatable ({', '.join(AIRFRAMES)}).",
 )
@@ -191,7 +205,7 @@ def import_adsb(
     "--maneuver",
     "maneuvers",
     multiple=True,
-    default=tuple(MANEUVERS),
+    default=_GENERATE.maneuvers,
     show_default=True,
     help="Maneuver class, repeatable.",
 )

@@ -9,20 +9,30 @@ import click
 from muas.cli.progress import progress_bar
 from muas.data.io import check_output_directory
 from muas.errors import MuasInputError
-from muas.reporting.demo import DemoSettings, run_demo
+from muas.pipeline import DemoSettings, run_demo
 
 
 @click.command("demo")
 @click.option(
     "--out",
     type=click.Path(path_type=Path),
-    default=Path("muas-demo"),
+    default=DemoSettings.out_dir,
     show_default=True,
     help="Output folder.",
 )
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of every random stage.")
 @click.option(
-    "--encounters", default=30, show_default=True, type=int, help="Campaign encounters per cell."
+    "--seed",
+    default=DemoSettings.seed,
+    show_default=True,
+    type=int,
+    help="Seed of every random stage.",
+)
+@click.option(
+    "--encounters",
+    default=DemoSettings.encounters,
+    show_default=True,
+    type=int,
+    help="Campaign encounters per cell.",
 )
 @click.option("--fresh", is_flag=True, help="Recompute every stage instead of reusing them.")
 def demo(out: Path, seed: int, encounters: int, fresh: bool) -> None:

@@ -22,6 +22,7 @@ from muas.prediction.evaluation import (
 )
 from muas.prediction.fusion import EkfLstmPredictor
 from muas.prediction.pipeline import PRESETS, TrainingPlan, train_models, train_settings
+from muas.prediction.registry import NETWORKS
 from muas.prediction.store import load_bundle, save_bundle
 from muas.prediction.training import EpochCallback
 from muas.reporting.figures import prediction_figures
@@ -49,8 +50,8 @@ log = logging.getLogger("muas")
     "--network",
     "networks",
     multiple=True,
-    type=click.Choice(["cnn", "lstm"]),
-    default=("cnn", "lstm"),
+    type=click.Choice(NETWORKS),
+    default=NETWORKS,
     show_default=True,
     help="Networks to train.",
 )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import get_args
 
 import click
 import numpy as np
@@ -14,28 +15,25 @@ from muas.data import read_table
 from muas.data.io import atomic_directory, check_output_directory
 from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
-from muas.prediction.priors import physical_predictor
-from muas.prediction.store import load_bundle
+from muas.prediction.registry import DEFAULT_PREFERENCE, PHYSICAL, PREDICTORS, build_predictor
 from muas.reporting.figures import cones_figure, probability_figure, save_figure
 from muas.risk import TdcEstimator, TdcSettings
 from muas.risk.encounter import cones_at, encounter_risk
+from muas.risk.tdc import Rule
 
 log = logging.getLogger("muas")
 
 
 def choose_predictor(model_dir: Path | None, name: str | None) -> Predictor:
-    """The model directory's ``name`` (default ekf-lstm, else lstm), or a physical prior."""
-    if model_dir is None:
-        if name is None:
-            raise MuasInputError("give --model-dir DIR or --predictor cv|ctr|ekf")
-        return physical_predictor(name)
-    bundle = load_bundle(model_dir)
-    wanted = name or ("ekf-lstm" if "ekf-lstm" in bundle.predictors else "lstm")
-    if wanted not in bundle.predictors:
-        raise MuasInputError(
-            f"{model_dir} has no {wanted!r} model (it has {', '.join(bundle.predictors)})"
-        )
-    return bundle.predictors[wanted]
+    """The model directory's ``name`` (default: the registry's, e.g. ekf-lstm), or a
+    physical prior; the risk of an encounter needs one of the two named."""
+    if model_dir is None and name is None:
+        raise MuasInputError(f"give --model-dir DIR or --predictor {'|'.join(PHYSICAL)}")
+    return build_predictor(name, model_dir)
+
+
+# The estimator's own defaults are the options' defaults (stated once, in TdcSettings).
+_TDC = TdcSettings()
 
 
 @click.command("risk")
@@ -45,28 +43,50 @@ def choose_predictor(model_dir: Path | None, name: str | None) -> Predictor:
 @click.option("--model-dir", type=click.Path(path_type=Path), default=None, help="From muas train.")
 @click.option(
     "--predictor",
-    type=click.Choice(["cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm"]),
+    type=click.Choice(PREDICTORS),
     default=None,
-    help="Which predictor (physical ones work without --model-dir).",
+    help="Which predictor (physical ones work without --model-dir; default with it: "
+    f"{', else '.join(DEFAULT_PREFERENCE)}).",
 )
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Report folder.")
 @click.option(
     "--rule",
-    type=click.Choice(["any-pair", "time-aligned"]),
-    default="any-pair",
+    type=click.Choice(get_args(Rule)),
+    default=_TDC.rule,
     show_default=True,
     help="Conflict rule: the paper's, or same-time pairs.",
 )
-@click.option("--trials", default=1000, show_default=True, type=int, help="Monte Carlo trials.")
-@click.option("--levels", default=20, show_default=True, type=int, help="Points per cone (N).")
 @click.option(
-    "--cone-steps", default=10, show_default=True, type=int, help="Cone length Tc, steps."
+    "--trials", default=_TDC.trials, show_default=True, type=int, help="Monte Carlo trials."
 )
-@click.option("--joint-steps", default=10, show_default=True, type=int, help="k for P_total.")
 @click.option(
-    "--separation", "separation_m", default=40.0, show_default=True, type=float, help="D_s, m."
+    "--levels", default=_TDC.levels, show_default=True, type=int, help="Points per cone (N)."
 )
-@click.option("--threshold", default=0.1, show_default=True, type=float, help="Alert threshold.")
+@click.option(
+    "--cone-steps",
+    default=_TDC.cone_steps,
+    show_default=True,
+    type=int,
+    help="Cone length Tc, steps.",
+)
+@click.option(
+    "--joint-steps", default=_TDC.joint_steps, show_default=True, type=int, help="k for P_total."
+)
+@click.option(
+    "--separation",
+    "separation_m",
+    default=_TDC.separation_m,
+    show_default=True,
+    type=float,
+    help="D_s, m.",
+)
+@click.option(
+    "--threshold",
+    default=_TDC.alert_threshold,
+    show_default=True,
+    type=float,
+    help="Alert threshold.",
+)
 @click.option("--seed", default=0, show_default=True, type=int, help="Monte Carlo seed.")
 def risk(
     data: Path,

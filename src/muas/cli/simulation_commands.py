@@ -21,30 +21,39 @@ from muas.errors import MuasInputError
 from muas.prediction.store import load_bundle
 from muas.reporting.figures import avoidance_figure, save_figure
 from muas.reporting.tables import table3_markdown
+from muas.risk import TdcSettings
+from muas.safety import NOISE_SIGMA_M
 from muas.simulation import (
+    BASE_METHODS,
+    NOISE_LEVELS_M,
     CampaignSettings,
     SimulationSettings,
     load_scenario,
     paired_counts,
     parse_method,
+    resolve_method,
     run_campaign,
     table3,
 )
 from muas.simulation import simulate as simulate_run
-from muas.simulation.campaign import CHECKPOINT, MARKER, in_loop_predictor, prepare_folder
-from muas.simulation.encounters import Encounter, Scenario
+from muas.simulation.campaign import CHECKPOINT, MARKER, prepare_folder
+from muas.simulation.encounters import Encounter
+from muas.simulation.methods import in_loop_predictor
 from muas.simulation.run import record_table, with_tdc
+from muas.simulation.scenario_file import Scenario
 from muas.simulation.table3 import TABLE3_COLUMNS
+
+_CAMPAIGN = CampaignSettings()
 
 log = logging.getLogger("muas")
 
 
 def default_scenario() -> Scenario:
-    """SPEC §7's example: a head-on at 70 m/s closing, 5 m miss, 40 s, σ = 1 m."""
+    """SPEC §7's example: a head-on at 70 m/s closing, 5 m miss, 40 s, the default σ."""
     t = np.arange(401)[:, None] * 0.1
     intruder = np.array([1500.0, 5.0, 300.0]) + t * np.array([-50.0, 0.0, 0.0])
     own = (np.array([0.0, 0.0, 300.0]), np.array([20.0, 0.0, 0.0]))
-    return Scenario(Encounter("head-on", *own, intruder, 0.1), noise_sigma_m=1.0, seed=0)
+    return Scenario(Encounter("head-on", *own, intruder, 0.1), noise_sigma_m=NOISE_SIGMA_M, seed=0)
 
 
 @click.command("simulate")
@@ -58,8 +67,8 @@ def default_scenario() -> Scenario:
     "--method",
     default="vo-mpc-alert",
     show_default=True,
-    help="none, mpc, vo-mpc (the paper's), vo-mpc-alert (the best measured) or mpc-long, "
-    "optionally :PREDICTOR.",
+    help=f"One of {', '.join(BASE_METHODS)} (vo-mpc is the paper's, vo-mpc-alert the best "
+    "measured), optionally :PREDICTOR.",
 )
 @click.option("--noise", type=float, default=None, help="Measurement σ (m); overrides the file.")
 @click.option("--seed", type=int, default=None, help="Noise seed; overrides the file.")
@@ -85,13 +94,13 @@ def simulate(
       muas simulate --scenario head-on.toml --method vo-mpc-alert --noise 2 --out run/
     """
     check_output_directory(out, "metrics.json")
-    parsed = parse_method(method)
+    parsed = resolve_method(parse_method(method), model_dir)
     chosen = default_scenario() if scenario is None else load_scenario(scenario)
     sigma = chosen.noise_sigma_m if noise is None else noise
     if not (math.isfinite(sigma) and 0 <= sigma <= 100):
         raise MuasInputError(f"--noise must be in [0, 100] m, got {sigma}")
     run_seed = chosen.seed if seed is None else seed
-    predictor = in_loop_predictor(parsed, None if model_dir is None else str(model_dir))
+    predictor = in_loop_predictor(parsed, model_dir)
     settings = SimulationSettings()
     record = simulate_run(chosen.encounter, parsed, predictor, sigma, run_seed, settings, solver)
     metrics = {
@@ -103,7 +112,7 @@ def simulate(
         "seed": run_seed,
         "collision_distance_m": settings.collision_distance_m,
         "d_min_m": settings.avoidance.d_min_m,
-        "separation_threshold_m": settings.tdc.separation_m,
+        "separation_threshold_m": settings.monitor.tdc.separation_m,
         "unmitigated_miss_m": chosen.encounter.unmitigated_miss()[1],
         **record.metrics,
     }
@@ -117,7 +126,7 @@ def simulate(
             record.nominal,
             np.array([m == "avoid" for m in record.mode]),
             record.p_step,
-            settings.tdc.alert_threshold,
+            settings.monitor.tdc.alert_threshold,
             settings.collision_distance_m,
             f"{method} · σ = {sigma:g} m · min 3-D separation "
             f"{record.metrics['min_distance_3d_m']:.1f} m",
@@ -153,9 +162,22 @@ def write_campaign_outputs(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
 
 
 @click.command("campaign")
-@click.option("--encounters", type=int, default=100, show_default=True, help="Encounters per cell.")
-@click.option("--noise", default="0.5,1.0,2.0", show_default=True, help="Noise levels σ (m).")
-@click.option("--methods", default="mpc,vo-mpc", show_default=True, help="Methods (SPEC §8).")
+@click.option(
+    "--encounters",
+    type=int,
+    default=_CAMPAIGN.encounters,
+    show_default=True,
+    help="Encounters per cell.",
+)
+@click.option(
+    "--noise",
+    default=",".join(f"{v:g}" for v in NOISE_LEVELS_M),
+    show_default=True,
+    help="Noise levels σ (m).",
+)
+@click.option(
+    "--methods", default=",".join(_CAMPAIGN.methods), show_default=True, help="Methods (SPEC §8)."
+)
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Report folder.")
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
 @click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
@@ -169,7 +191,13 @@ def write_campaign_outputs(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
 )
 @click.option("--model-dir", type=click.Path(path_type=Path), default=None, help="From muas train.")
 @click.option("--solver", type=click.Choice(["osqp", "ipopt"]), default="osqp", show_default=True)
-@click.option("--trials", type=int, default=1000, show_default=True, help="TDC Monte Carlo trials.")
+@click.option(
+    "--trials",
+    type=int,
+    default=TdcSettings().trials,
+    show_default=True,
+    help="TDC Monte Carlo trials.",
+)
 @click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def campaign(
     encounters: int,

@@ -16,9 +16,11 @@ from muas.control.base import (
     ControlProblem,
     ControlResult,
     PlanningController,
+    SolverFailure,
     escape_control,
     rollout,
 )
+from muas.control.kinematics import KinematicIntruder
 from muas.control.model import DEFAULT, PAPER, PRESETS, UavModel, step_state, uav_preset
 from muas.errors import MuasInputError
 
@@ -58,7 +60,9 @@ __all__ = [
     "ControlProblem",
     "ControlResult",
     "Controller",
+    "KinematicIntruder",
     "PlanningController",
+    "SolverFailure",
     "UavModel",
     "escape_control",
     "make_controller",

@@ -20,13 +20,23 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
-from muas.control.geometry import FloatArray, right_of
+from muas.control.geometry import right_of
 from muas.control.model import CONTROL_SIZE, STATE_SIZE, UavModel, saturate_control, transition
-from muas.errors import MuasInputError
+from muas.errors import MuasError, MuasInputError
+from muas.types import FloatArray
 
 log = logging.getLogger(__name__)
 
 Status = Literal["optimal", "shifted", "escape"]
+
+
+class SolverFailure(MuasError):
+    """The optimiser itself failed (an error inside OSQP or IPOPT, not a bug of ours).
+
+    :meth:`PlanningController.solve` turns it into a fallback; any other
+    exception is a programming error and propagates (a campaign still records
+    the run as failed, with its error).
+    """
 
 
 @dataclass(frozen=True)
@@ -252,11 +262,11 @@ class PlanningController(ABC):
         self.last_violation = (0.0, 0.0)
         try:
             if self.force_failure:
-                raise RuntimeError("forced failure (testing hook)")
+                raise SolverFailure("forced failure (testing hook)")
             states, controls, solver_status, iterations, ok = self._optimise(
                 problem, guess_states, guess_controls
             )
-        except Exception as error:  # a solver error must never stop a simulation
+        except SolverFailure as error:  # a solver failure must never stop a simulation
             log.debug("controller %s failed: %s", self.name, error)
             states, controls = guess_states, guess_controls
             solver_status, iterations, ok = f"exception: {error}", 0, False

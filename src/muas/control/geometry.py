@@ -23,8 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import erfinv
 
-FloatArray = NDArray[np.float64]
+from muas.types import FloatArray
+
 BoolArray = NDArray[np.bool_]
+
 
 
 def _unit(vectors: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -9,13 +9,13 @@ import numpy as np
 from muas.control.base import AvoidanceSettings, ControlProblem
 from muas.control.geometry import (
     BoolArray,
-    FloatArray,
     distance_rows,
     lemma1_margin,
     right_of,
     vo_rows,
 )
 from muas.control.model import UavModel
+from muas.types import FloatArray
 
 
 @dataclass(frozen=True)

@@ -11,11 +11,10 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from muas.errors import MuasInputError
+from muas.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 STATE_SIZE = 6
 CONTROL_SIZE = 3
 # Octagons inscribed in a disk of radius r have their faces at r·cos(22.5°):

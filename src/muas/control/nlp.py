@@ -28,10 +28,15 @@ import math
 import casadi as ca
 import numpy as np
 
-from muas.control.base import AvoidanceSettings, ControlProblem, PlanningController
-from muas.control.geometry import FloatArray
+from muas.control.base import (
+    AvoidanceSettings,
+    ControlProblem,
+    PlanningController,
+    SolverFailure,
+)
 from muas.control.linearise import constraint_rows, localise
 from muas.control.model import UavModel, transition
+from muas.types import FloatArray
 
 _INF = 1e20
 _ACCEPTED = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
@@ -154,7 +159,10 @@ class IpoptController(PlanningController):
             [state, reference[1:].ravel(), rows.distance_normal.ravel(), rows.vo_normal.ravel()]
         )
         start = np.concatenate([guess_controls.ravel(), guess[1:].ravel(), np.zeros(2 * n)])
-        solution = self._nlp(x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        try:
+            solution = self._nlp(x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        except RuntimeError as error:  # CasADi reports IPOPT's own errors this way
+            raise SolverFailure(f"IPOPT: {error}") from error
         stats = self._nlp.stats()
         status = str(stats.get("return_status", "unknown"))
         iterations = int(stats.get("iter_count", 0))

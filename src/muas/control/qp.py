@@ -25,10 +25,15 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from muas.control.base import AvoidanceSettings, ControlProblem, PlanningController
-from muas.control.geometry import FloatArray
+from muas.control.base import (
+    AvoidanceSettings,
+    ControlProblem,
+    PlanningController,
+    SolverFailure,
+)
 from muas.control.linearise import constraint_rows, localise
 from muas.control.model import OCTAGON_FACE, UavModel, transition
+from muas.types import FloatArray
 
 _INF = 1e30
 _SOLVED = 1
@@ -247,12 +252,15 @@ class OsqpController(PlanningController):
         lower[self._speed_index] = np.minimum(lower[self._speed_index], along + self._speed_reach)
         lower[self._dist_index] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
         lower[self._vo_index] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
-        self._solver.update(q=q, l=lower, u=upper, Ax=values[self._ids])
         warm = np.zeros(self._n_var)
         warm[: 3 * n] = guess_controls.ravel()
         warm[3 * n : 9 * n] = guess[1:].ravel()
-        self._solver.warm_start(x=warm)
-        result = self._solver.solve(raise_error=False)
+        try:
+            self._solver.update(q=q, l=lower, u=upper, Ax=values[self._ids])
+            self._solver.warm_start(x=warm)
+            result = self._solver.solve(raise_error=False)
+        except ValueError as error:  # OSQP refuses data it cannot use (non-finite, ...)
+            raise SolverFailure(f"OSQP: {error}") from error
         ok = result.info.status_val == _SOLVED
         if not ok:
             return (

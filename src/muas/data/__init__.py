@@ -6,19 +6,14 @@ Public API::
     from muas.data import import_state_vectors, AdsbImportSettings
 """
 
-from muas.data.adsb import (
-    AdsbImportSettings,
-    AdsbImportSummary,
-    AdsbInputError,
-    import_state_vectors,
-)
+from muas.data.adsb import AdsbImportSettings, AdsbImportSummary, import_state_vectors
+from muas.data.adsb_read import AdsbInputError
 from muas.data.geo import GeodeticOrigin, enu_to_geodetic, geodetic_to_enu
 from muas.data.resample import median_step, resample_table, split_at_gaps, with_velocities
 from muas.data.summary import TableSummary, summarize
 from muas.data.table import (
     TableError,
     TrajectoryTable,
-    concat_tables,
     read_table,
     validate_frame,
     write_table,
@@ -32,7 +27,6 @@ __all__ = [
     "TableError",
     "TableSummary",
     "TrajectoryTable",
-    "concat_tables",
     "enu_to_geodetic",
     "geodetic_to_enu",
     "import_state_vectors",

@@ -1,12 +1,8 @@
-"""ADS-B import: OpenSky / ``traffic`` state vectors -> trajectory table.
+"""ADS-B import: state vectors -> cleaned, resampled trajectory table.
 
-Input columns (as the ``traffic`` library and OpenSky name them):
-``timestamp`` (epoch seconds or milliseconds, or date-times), ``icao24``,
-``latitude`` / ``longitude`` (deg), ``altitude`` (barometric, ft); optional
-``callsign``, ``geoaltitude`` (ft), ``groundspeed`` (kt), ``track`` (deg from
-north, clockwise), ``vertical_rate`` (ft/min), ``onground``.
-
-What the import does, in order, counting every row it drops:
+Reading the inputs (files, DataFrames, ``traffic`` objects) into one
+state-vector frame is :mod:`muas.data.adsb_read`; this module cleans that
+frame. What it does, in order, counting every row it drops:
 
 1. drops rows with a missing or out-of-range field (latitude beyond ±90,
    altitude outside [-2 000, 60 000] ft, ...) and, by default, rows on ground;
@@ -33,54 +29,53 @@ message carries); ``altitude="geometric"`` takes ``geoaltitude``.
 
 from __future__ import annotations
 
-import gzip
-import json
 import math
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
 from numpy.typing import NDArray
 
+from muas.data.adsb_read import (
+    ALTITUDE_COLUMNS,
+    AdsbInputError,
+    Altitude,
+    read_inputs,
+    state_vector_frame,
+)
 from muas.data.geo import GeodeticOrigin, geodetic_to_enu
 from muas.data.resample import time_grid
 from muas.data.table import TrajectoryTable
 from muas.data.units import FOOT_M, FOOT_PER_MINUTE_MPS, KNOT_MPS
+from muas.data.windows import DEFAULT_WINDOW
 from muas.errors import MuasInputError
 
-REQUIRED = ("timestamp", "icao24", "latitude", "longitude")
 MIN_ALTITUDE_FT = -2_000.0
 MAX_ALTITUDE_FT = 60_000.0
 STALE_SPEED_KT = 5.0
 """Above this ground speed an unchanged position is a stale one."""
 
 
-class AdsbInputError(MuasInputError):
-    """An ADS-B input that cannot be read or lacks the required columns."""
-
-
 @dataclass(frozen=True)
 class AdsbImportSettings:
     """How state vectors become trajectories."""
 
-    dt_s: float = 1.0
-    """Output step in seconds; 1 s suits the predictors (their default step)."""
+    dt_s: float = DEFAULT_WINDOW.step_s
+    """Output step in seconds; the predictors' default step suits them."""
     max_gap_steps: int = 3
     """A track is split where more than this many steps of ``dt_s`` are missing."""
-    min_duration_s: float = 30.0
-    """Pieces shorter than this are dropped (30 s holds one 10 s history + 20 s horizon)."""
+    min_duration_s: float = DEFAULT_WINDOW.span_s
+    """Pieces shorter than this are dropped (30 s: one default window, history and horizon)."""
     max_speed_mps: float = 400.0
     """Horizontal speed no aircraft in ADS-B airspace reaches (about 780 kt)."""
     max_vertical_speed_mps: float = 120.0
     """Vertical speed beyond any airliner or GA aircraft (about 23 600 ft/min)."""
     jump_confirm_samples: int = 5
     """Consistent samples after a jump that make it a real discontinuity (split, not drop)."""
-    altitude: Literal["barometric", "geometric"] = "barometric"
+    altitude: Altitude = "barometric"
     """Which altitude column becomes z."""
     drop_on_ground: bool = True
     """Drop rows flagged ``onground`` (taxiing is not airborne traffic)."""
@@ -152,108 +147,6 @@ class AdsbImportSummary:
         return out
 
 
-def read_state_vectors(path: str | Path) -> pd.DataFrame:
-    """Read one file of state vectors: JSON (records or lines), CSV or Parquet, optionally .gz.
-
-    Raises:
-        AdsbInputError: the file is missing, truncated, or not of its format.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise AdsbInputError(f"{path}: no such file")
-    name = path.name.lower()
-    base = name[:-3] if name.endswith(".gz") else name
-    try:
-        if base.endswith((".json", ".jsonl")):
-            opener = gzip.open if name.endswith(".gz") else open
-            with opener(path, "rt", encoding="utf-8") as handle:
-                text = handle.read()
-            frame = _frame_from_json(text)
-        elif base.endswith(".csv"):
-            frame = pd.read_csv(path, dtype={"icao24": str, "callsign": str}, low_memory=False)
-        elif base.endswith((".parquet", ".pq")):
-            frame = pd.read_parquet(path)
-        else:
-            raise AdsbInputError(
-                f"{path}: unknown ADS-B format "
-                "(use .json, .jsonl, .csv or .parquet, optionally .gz)"
-            )
-    except AdsbInputError:
-        raise
-    except Exception as exc:  # truncated gzip, bad JSON/CSV, pyarrow's own types on corrupt files
-        raise AdsbInputError(f"{path}: cannot read: {exc}") from exc
-    return frame
-
-
-def _frame_from_json(text: str) -> pd.DataFrame:
-    stripped = text.lstrip()
-    if stripped.startswith("["):
-        records = json.loads(stripped)
-    elif stripped.startswith("{") and "\n{" in stripped:
-        records = [json.loads(line) for line in stripped.splitlines() if line.strip()]
-    else:
-        document = json.loads(stripped)
-        # pandas' "columns" orientation: {"col": {"0": v, ...}, ...}
-        if isinstance(document, dict) and all(isinstance(v, dict) for v in document.values()):
-            return pd.DataFrame(document)
-        records = document if isinstance(document, list) else [document]
-    if not isinstance(records, list) or not all(isinstance(r, dict) for r in records):
-        raise ValueError("JSON is not a list of state-vector objects")
-    return pd.DataFrame.from_records(records)
-
-
-def as_frame(data: Any) -> pd.DataFrame:
-    """A DataFrame from a DataFrame or a ``traffic`` ``Flight`` / ``Traffic`` (its ``.data``)."""
-    if isinstance(data, pd.DataFrame):
-        return data
-    inner = getattr(data, "data", None)
-    if isinstance(inner, pd.DataFrame):
-        return inner
-    raise AdsbInputError(
-        f"expected a DataFrame or a traffic Flight/Traffic, got {type(data).__name__}"
-    )
-
-
-def epoch_seconds(values: pd.Series) -> NDArray[np.float64]:
-    """Time stamps as float epoch seconds (NaN where unreadable).
-
-    Numbers are read as seconds, or milliseconds / microseconds / nanoseconds
-    when their size says so; text and date-times are parsed as UTC.
-    """
-    if isinstance(values.dtype, pd.ArrowDtype) and pa.types.is_timestamp(
-        values.dtype.pyarrow_dtype
-    ):
-        # traffic's Flight.data holds timestamp[ns, tz=UTC][pyarrow], which
-        # pandas' datetime checks do not recognise.
-        arrow_type = values.dtype.pyarrow_dtype
-        target: Any = (
-            pd.DatetimeTZDtype(arrow_type.unit, arrow_type.tz)
-            if arrow_type.tz
-            else np.dtype(f"datetime64[{arrow_type.unit}]")
-        )
-        values = values.astype(target)
-    if pd.api.types.is_datetime64_any_dtype(values):
-        stamps = pd.to_datetime(values, utc=True)
-        return _datetimes_to_seconds(stamps)
-    numeric = pd.to_numeric(values, errors="coerce")
-    if numeric.notna().sum() >= max(1, values.notna().sum() // 2):
-        seconds = numeric.to_numpy(dtype=float, na_value=np.nan)
-        magnitude = np.nanmedian(np.abs(seconds)) if np.isfinite(seconds).any() else 0.0
-        for threshold, scale in ((1e17, 1e-9), (1e14, 1e-6), (1e11, 1e-3)):
-            if magnitude > threshold:
-                return seconds * scale
-        return seconds
-    stamps = pd.to_datetime(values, utc=True, errors="coerce", format="mixed")
-    return _datetimes_to_seconds(stamps)
-
-
-def _datetimes_to_seconds(stamps: pd.Series) -> NDArray[np.float64]:
-    nanoseconds = stamps.dt.tz_convert("UTC").dt.tz_localize(None).astype("datetime64[ns]")
-    out: NDArray[np.float64] = nanoseconds.astype("int64").to_numpy(dtype=float) / 1e9
-    out[stamps.isna().to_numpy()] = np.nan
-    return out
-
-
 def import_state_vectors(
     inputs: Sequence[Any], settings: AdsbImportSettings | None = None
 ) -> tuple[TrajectoryTable, AdsbImportSummary]:
@@ -272,20 +165,9 @@ def import_state_vectors(
     """
     settings = settings or AdsbImportSettings()
     summary = AdsbImportSummary()
-    frames = []
-    for item in inputs:
-        if isinstance(item, str | Path):
-            frame, name = read_state_vectors(item), str(item)
-        else:
-            frame, name = as_frame(item), f"<{type(item).__name__}>"
-        _check_columns(frame, name, settings)
-        summary.files.append(name)
-        frames.append(frame)
-    if not frames:
-        raise AdsbInputError("no ADS-B input given")
-    raw = pd.concat(frames, ignore_index=True, sort=False)
+    raw, summary.files = read_inputs(inputs, settings.altitude)
     summary.rows_read = len(raw)
-    clean = _clean_rows(raw, settings, summary)
+    clean = _clean_rows(state_vector_frame(raw, settings.altitude), settings, summary)
     if clean.empty:
         raise AdsbInputError(_nothing_left(summary, "no valid state vector"))
     origin = settings.origin or GeodeticOrigin(
@@ -327,74 +209,40 @@ def _nothing_left(summary: AdsbImportSummary, what: str) -> str:
     return f"{what} after cleaning ({'; '.join(summary.lines())}){hint}"
 
 
-def _check_columns(frame: pd.DataFrame, name: str, settings: AdsbImportSettings) -> None:
-    altitude = "geoaltitude" if settings.altitude == "geometric" else "altitude"
-    missing = [c for c in (*REQUIRED, altitude) if c not in frame.columns]
-    if missing:
-        raise AdsbInputError(
-            f"{name}: missing ADS-B column(s) {', '.join(missing)} "
-            f"(found: {', '.join(map(str, frame.columns[:20]))})"
-        )
-
-
-def _numeric(frame: pd.DataFrame, column: str) -> NDArray[np.float64]:
-    if column not in frame.columns:
-        return np.full(len(frame), np.nan)
-    return pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
-
-
 def _clean_rows(
-    raw: pd.DataFrame, settings: AdsbImportSettings, summary: AdsbImportSummary
+    frame: pd.DataFrame, settings: AdsbImportSettings, summary: AdsbImportSummary
 ) -> pd.DataFrame:
-    altitude_column = "geoaltitude" if settings.altitude == "geometric" else "altitude"
-    icao = raw["icao24"].astype("string").str.strip().str.lower()
-    callsign = (
-        raw["callsign"].astype("string").str.strip()
-        if "callsign" in raw.columns
-        else pd.Series(pd.NA, index=raw.index, dtype="string")
-    )
-    clean = pd.DataFrame(
-        {
-            "time_s": epoch_seconds(raw["timestamp"]),
-            "icao24": icao,
-            "callsign": callsign.mask(callsign == ""),
-            "latitude": _numeric(raw, "latitude"),
-            "longitude": _numeric(raw, "longitude"),
-            "altitude_ft": _numeric(raw, altitude_column),
-            "groundspeed_kt": _numeric(raw, "groundspeed"),
-            "track_deg": _numeric(raw, "track"),
-            "vertical_rate_fpm": _numeric(raw, "vertical_rate"),
-        }
-    )
+    """Steps 1 and 2 on a state-vector frame (:func:`muas.data.adsb_read.state_vector_frame`)."""
+    altitude_column = ALTITUDE_COLUMNS[settings.altitude]
+    icao = frame["icao24"]
     checks: list[tuple[str, NDArray[np.bool_]]] = [
-        ("time stamp missing or unreadable", ~np.isfinite(clean["time_s"].to_numpy())),
+        ("time stamp missing or unreadable", ~np.isfinite(frame["time_s"].to_numpy())),
         ("icao24 missing", (icao.isna() | (icao == "")).to_numpy(dtype=bool)),
         (
             "latitude missing or beyond ±90°",
-            ~(np.abs(clean["latitude"].to_numpy()) <= 90.0),
+            ~(np.abs(frame["latitude"].to_numpy()) <= 90.0),
         ),
         (
             "longitude missing or beyond ±180°",
-            ~(np.abs(clean["longitude"].to_numpy()) <= 180.0),
+            ~(np.abs(frame["longitude"].to_numpy()) <= 180.0),
         ),
         (
             f"{altitude_column} missing or outside [{MIN_ALTITUDE_FT:g}, {MAX_ALTITUDE_FT:g}] ft",
             ~(
-                (clean["altitude_ft"].to_numpy() >= MIN_ALTITUDE_FT)
-                & (clean["altitude_ft"].to_numpy() <= MAX_ALTITUDE_FT)
+                (frame["altitude_ft"].to_numpy() >= MIN_ALTITUDE_FT)
+                & (frame["altitude_ft"].to_numpy() <= MAX_ALTITUDE_FT)
             ),
         ),
     ]
-    if settings.drop_on_ground and "onground" in raw.columns:
-        on_ground = raw["onground"].map(lambda v: v is True or str(v).lower() in ("true", "1"))
-        checks.append(("on ground", on_ground.to_numpy(dtype=bool)))
-    dropped = np.zeros(len(clean), dtype=bool)
+    if settings.drop_on_ground:
+        checks.append(("on ground", frame["on_ground"].to_numpy(dtype=bool)))
+    dropped = np.zeros(len(frame), dtype=bool)
     for reason, bad in checks:
         new = bad & ~dropped  # each row counts once, under its first reason
         if new.any():
             summary.dropped[reason] += int(new.sum())
         dropped |= bad
-    clean = clean[~dropped].sort_values(["icao24", "time_s"], kind="stable")
+    clean = frame[~dropped].sort_values(["icao24", "time_s"], kind="stable")
     duplicate = clean.duplicated(["icao24", "time_s"], keep="first").to_numpy()
     if duplicate.any():
         summary.dropped["repeated time stamp of the same aircraft"] += int(duplicate.sum())
@@ -552,35 +400,4 @@ def _velocities(
         else:
             edge: Literal[1, 2] = 2 if query.size > 2 else 1
             out[name] = np.gradient(positions[axis], query, edge_order=edge)
-    return out
-
-
-def iter_inputs(paths: Iterable[str | Path]) -> list[Path]:
-    """Expand folders into the ADS-B files they hold (sorted)."""
-    out: list[Path] = []
-    for item in paths:
-        path = Path(item)
-        if path.is_dir():
-            found = sorted(
-                p
-                for p in path.rglob("*")
-                if p.is_file()
-                and any(
-                    p.name.lower().endswith(s)
-                    for s in (
-                        ".json",
-                        ".json.gz",
-                        ".jsonl",
-                        ".jsonl.gz",
-                        ".csv",
-                        ".csv.gz",
-                        ".parquet",
-                    )
-                )
-            )
-            if not found:
-                raise AdsbInputError(f"{path}: folder holds no ADS-B files")
-            out.extend(found)
-        else:
-            out.append(path)
     return out

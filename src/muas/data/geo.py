@@ -13,11 +13,10 @@ from typing import Any
 
 import numpy as np
 import pymap3d
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from muas.errors import MuasInputError
-
-FloatArray = NDArray[np.float64]
+from muas.types import FloatArray
 
 
 @dataclass(frozen=True)

@@ -326,23 +326,3 @@ def write_table(table: TrajectoryTable, path: str | Path) -> Path:
             table.frame.to_csv(tmp, index=False)
             tmp_meta.write_text(document + "\n")
     return path
-
-
-def concat_tables(tables: list[TrajectoryTable], source: str = "tables") -> TrajectoryTable:
-    """Stack tables that share one ENU frame; trajectory ids must not collide."""
-    if not tables:
-        raise TableError(f"{source}: nothing to concatenate")
-    origins = {t.origin for t in tables}
-    if len(origins) > 1:
-        raise TableError(f"{source}: tables have different ENU origins: {origins}")
-    seen: set[str] = set()
-    for table in tables:
-        clash = seen.intersection(table.traj_ids)
-        if clash:
-            raise TableError(f"{source}: trajectory id {sorted(clash)[0]!r} appears twice")
-        seen.update(table.traj_ids)
-    frame = pd.concat([t.frame for t in tables], ignore_index=True)
-    metadata: dict[str, Any] = {}
-    for table in tables:
-        metadata.update(table.metadata)
-    return TrajectoryTable.from_frame(frame, tables[0].origin, metadata, source)

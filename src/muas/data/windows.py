@@ -1,9 +1,9 @@
-"""Learning windows: trajectory-level splits, sliding windows, Min–Max scaling.
+"""Learning windows: the window shape, trajectory-level splits, sliding windows.
 
-Splits are by trajectory (default 70/15/15, stratified by maneuver class,
-seeded), never by window, so no validation or test window shares a sample
-with a training trajectory. The normaliser is fitted on training windows only
-and travels with the model.
+:data:`DEFAULT_WINDOW` is the one statement of the predictors' default shape
+(L = 10 past steps, H = 20 future steps, 1 s step). Splits are by trajectory
+(default 70/15/15, stratified by maneuver class, seeded), never by window, so
+no validation or test window shares a sample with a training trajectory.
 """
 
 from __future__ import annotations
@@ -19,9 +19,30 @@ from numpy.typing import NDArray
 from muas.data.resample import median_step, resample_table
 from muas.data.table import POSITION_COLUMNS, TableError, TrajectoryTable
 from muas.errors import MuasInputError
+from muas.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 SPLITS = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class WindowSpec:
+    """The shape of a learning window: L past steps, H future steps, at one step."""
+
+    history: int = 10
+    """L: past positions a predictor sees, steps (the paper's 10)."""
+    horizon: int = 20
+    """H: future positions it forecasts, steps (the paper's 20)."""
+    step_s: float = 1.0
+    """Time between consecutive positions, seconds."""
+
+    @property
+    def span_s(self) -> float:
+        """Seconds one window covers, history and horizon together."""
+        return (self.history + self.horizon) * self.step_s
+
+
+DEFAULT_WINDOW = WindowSpec()
+"""The predictors' default window: L = 10, H = 20 at 1 s."""
 
 
 @dataclass(frozen=True)
@@ -144,9 +165,9 @@ def at_step(table: TrajectoryTable, step_s: float, tolerance: float = 0.01) -> T
 
 def make_windows(
     table: TrajectoryTable,
-    history: int = 10,
-    horizon: int = 20,
-    step_s: float = 1.0,
+    history: int = DEFAULT_WINDOW.history,
+    horizon: int = DEFAULT_WINDOW.horizon,
+    step_s: float = DEFAULT_WINDOW.step_s,
     stride: int = 1,
     ids: Sequence[str] | None = None,
     phases: int = 1,
@@ -221,38 +242,3 @@ def make_windows(
         t0=np.concatenate(pieces["t0"]),
         step_s=step_s,
     )
-
-
-@dataclass(frozen=True)
-class MinMaxScaler:
-    """Per-axis Min–Max scaling to [0, 1] (the paper's preprocessing, §3.1.1)."""
-
-    low: tuple[float, float, float]
-    high: tuple[float, float, float]
-
-    @classmethod
-    def fit(cls, values: FloatArray) -> MinMaxScaler:
-        """Fit on ``values`` of shape (..., 3): training data only."""
-        flat = np.asarray(values, dtype=float).reshape(-1, 3)
-        if flat.size == 0:
-            raise MuasInputError("cannot fit a scaler on no data")
-        low, high = flat.min(axis=0), flat.max(axis=0)
-        high = np.where(high - low < 1e-9, low + 1.0, high)  # a flat axis scales by 1
-        return cls(tuple(map(float, low)), tuple(map(float, high)))  # type: ignore[arg-type]
-
-    def transform(self, values: FloatArray) -> FloatArray:
-        low, high = np.asarray(self.low), np.asarray(self.high)
-        scaled: FloatArray = (np.asarray(values, dtype=float) - low) / (high - low)
-        return scaled
-
-    def inverse(self, values: FloatArray) -> FloatArray:
-        low, high = np.asarray(self.low), np.asarray(self.high)
-        restored: FloatArray = np.asarray(values, dtype=float) * (high - low) + low
-        return restored
-
-    def to_dict(self) -> dict[str, list[float]]:
-        return {"low": list(self.low), "high": list(self.high)}
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Sequence[float]]) -> MinMaxScaler:
-        return cls(tuple(data["low"]), tuple(data["high"]))  # type: ignore[arg-type]

@@ -1,6 +1,7 @@
 """The predictor contract: L past positions in, H future positions out, with uncertainty.
 
-Every predictor works at its own step (default 1 s) and is batched over
+Every predictor works at its own step (default 1 s, see
+:data:`muas.data.windows.DEFAULT_WINDOW`) and is batched over
 aircraft: ``forecast(history)`` takes an array of shape (n, L, 3) in metres
 ENU and returns a :class:`Forecast` whose ``mean`` has shape (n, H, 3) and
 whose ``rmse`` has shape (n, H): the expected per-axis error at each future
@@ -14,14 +15,9 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import NDArray
 
 from muas.errors import MuasInputError
-
-FloatArray = NDArray[np.float64]
-
-MODEL_NAMES = ("cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm")
-"""Predictor names, in the order of Table 2's columns."""
+from muas.types import FloatArray
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from muas.prediction.base import FloatArray, Forecast, Predictor, rmse_per_step
+from muas.prediction.base import Forecast, Predictor, rmse_per_step
+from muas.types import FloatArray
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,15 @@
 """Constant-acceleration Kalman filter (the paper's EKF, Table 1) and its kernels.
 
 State ``[x, y, z, vx, vy, vz, ax, ay, az]``, measurement ``H = [I3, 0]``. With
-a linear transition the EKF is the Kalman filter; the kernels below are the
-pure (x, P, F, Q) functions of the filter, batched over aircraft on the
-state. Because F, Q, R and P0 are shared, every aircraft with the same
-measurement schedule has the same covariance and gain sequence: the
-covariance is propagated once, the states as a batch.
+a linear transition the EKF is the Kalman filter; the kernels below
+(:func:`kf_predict`, :func:`kf_gain`, :func:`kf_update`) are the pure
+(x, P, F, Q) functions of the filter, batched over aircraft on the state, and
+the one Kalman filter of muas: the EKF predictor here, the EKF–LSTM fusion
+(:mod:`muas.prediction.fusion`) and the closed loop's tracker
+(:class:`muas.safety.KalmanTracker`) are all built on them. Because F, Q, R
+and P0 are shared, every aircraft with the same measurement schedule has the
+same covariance and gain sequence: the covariance is propagated once, the
+states as a batch.
 """
 
 from __future__ import annotations
@@ -14,7 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from muas.prediction.base import FloatArray, Forecast, check_history
+from muas.data.windows import DEFAULT_WINDOW
+from muas.prediction.base import Forecast, check_history
+from muas.types import FloatArray
 
 STATE_SIZE = 9
 MEASUREMENT = np.hstack([np.eye(3), np.zeros((3, 6))])
@@ -90,13 +96,12 @@ def filter_gains(
     p = settings.p0()
     q, r = settings.q(), settings.r()
     gains = np.empty((max(length - 1, 0), STATE_SIZE, 3))
-    identity = np.eye(STATE_SIZE)
+    no_state = np.zeros((1, STATE_SIZE))  # the recursion needs P only; x is a placeholder
+    no_measurement = np.zeros((1, 3))
     for k in range(length - 1):
-        p = f @ p @ f.T + q
-        gain = kf_gain(p, MEASUREMENT, r)
-        joseph = identity - gain @ MEASUREMENT
-        p = joseph @ p @ joseph.T + gain @ r @ gain.T
-        gains[k] = gain
+        _, p = kf_predict(no_state, p, f, q)
+        gains[k] = kf_gain(p, MEASUREMENT, r)
+        _, p = kf_update(no_state, p, no_measurement, MEASUREMENT, r)
     return gains, p
 
 
@@ -123,30 +128,6 @@ def filtered_positions(
     return positions, x
 
 
-def filter_history(
-    windows: FloatArray, f: FloatArray, settings: EkfSettings
-) -> tuple[FloatArray, FloatArray]:
-    """Run the filter over measured histories (n, L, 3); the state and covariance after the last.
-
-    Initialised at the first measurement with zero velocity and acceleration
-    and covariance P0, then updated with every later measurement.
-    """
-    gains, p = filter_gains(windows.shape[1], f, settings)
-    return apply_gains(windows, f, gains), p
-
-
-def propagate(
-    x: FloatArray, p: FloatArray, f: FloatArray, q: FloatArray, steps: int
-) -> tuple[FloatArray, FloatArray]:
-    """Open-loop prediction: states (n, steps, 9) and shared covariances (steps, 9, 9)."""
-    states = np.empty((x.shape[0], steps, STATE_SIZE))
-    covariances = np.empty((steps, STATE_SIZE, STATE_SIZE))
-    for k in range(steps):
-        x, p = kf_predict(x, p, f, q)
-        states[:, k], covariances[k] = x, p
-    return states, covariances
-
-
 @dataclass(frozen=True)
 class KalmanPredictor:
     """The paper's EKF baseline: filter the history, then predict open loop.
@@ -156,9 +137,9 @@ class KalmanPredictor:
     replaced by the validation RMSE(t) before use.
     """
 
-    history: int = 10
-    horizon: int = 20
-    step_s: float = 1.0
+    history: int = DEFAULT_WINDOW.history
+    horizon: int = DEFAULT_WINDOW.horizon
+    step_s: float = DEFAULT_WINDOW.step_s
     settings: EkfSettings = field(default_factory=EkfSettings)
     name: str = "ekf"
     _f: FloatArray = field(init=False, repr=False, compare=False)
@@ -171,9 +152,9 @@ class KalmanPredictor:
         f = ca_transition(self.step_s)
         gains, p = filter_gains(self.history, f, self.settings)
         covariances = np.empty((self.horizon, STATE_SIZE, STATE_SIZE))
-        q = self.settings.q()
+        q, no_state = self.settings.q(), np.zeros((1, STATE_SIZE))
         for k in range(self.horizon):
-            p = f @ p @ f.T + q
+            _, p = kf_predict(no_state, p, f, q)
             covariances[k] = p
         object.__setattr__(self, "_f", f)
         object.__setattr__(self, "_gains", gains)

@@ -10,7 +10,9 @@ import pandas as pd
 from muas.data.table import TrajectoryTable
 from muas.data.windows import Split, Windows, make_windows
 from muas.errors import MuasInputError
-from muas.prediction.base import MODEL_NAMES, FloatArray, Predictor, error_metrics
+from muas.prediction.base import Predictor, error_metrics
+from muas.prediction.registry import PREDICTORS
+from muas.types import FloatArray
 
 
 def held_out_ids(table: TrajectoryTable, split: Split) -> list[str]:
@@ -41,8 +43,8 @@ def noisy(history: FloatArray, sigma_m: float, seed: int) -> FloatArray:
 
 def forecast_all(predictors: Mapping[str, Predictor], history: FloatArray) -> dict[str, FloatArray]:
     """Mean forecasts (n, H, 3) of every predictor, in Table 2 order."""
-    ordered = [n for n in MODEL_NAMES if n in predictors] + [
-        n for n in predictors if n not in MODEL_NAMES
+    ordered = [n for n in PREDICTORS if n in predictors] + [
+        n for n in predictors if n not in PREDICTORS
     ]
     return {name: predictors[name].forecast(history).mean for name in ordered}
 

@@ -9,7 +9,9 @@ through the Kalman gain. The paper does not say what z_t is when forecasting
 1. **Tracking** (:class:`EkfLstmTracker`): z_t is the noisy measurement. The
    prior position is the LSTM's one-step prediction from the last L filtered
    positions; velocity and acceleration come from the kinematic transition.
-   This is the filter of the closed loop.
+   The closed loop does not use it: its tracker is the constant-acceleration
+   :class:`muas.safety.KalmanTracker`, built on the same kernels
+   (:mod:`muas.prediction.ekf`).
 2. **Forecasting** (:class:`EkfLstmPredictor`): the history is filtered
    (Table 1's filter, measurement R0), then rolled forward: at each future
    step the constant-acceleration prior F x is corrected with the LSTM's
@@ -28,7 +30,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from muas.prediction.base import FloatArray, Forecast, check_history, error_metrics
+from muas.data.windows import DEFAULT_WINDOW
+from muas.prediction.base import Forecast, check_history, error_metrics
 from muas.prediction.ekf import (
     MEASUREMENT,
     STATE_SIZE,
@@ -42,6 +45,7 @@ from muas.prediction.ekf import (
     kf_update,
 )
 from muas.prediction.neural import NeuralPredictor
+from muas.types import FloatArray
 
 Q_GRID = (1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4)
 """Process-noise levels tried on validation data (10 is Table 1's)."""
@@ -192,7 +196,7 @@ class EkfLstmTracker:
     measurement_noise_m: float
     """Standard deviation of the measured positions, metres."""
     ekf: EkfSettings = field(default_factory=EkfSettings)
-    dt_s: float = 1.0
+    dt_s: float = DEFAULT_WINDOW.step_s
     state: FloatArray = field(default_factory=lambda: np.zeros((0, STATE_SIZE)))
     covariance: FloatArray = field(default_factory=lambda: np.eye(STATE_SIZE))
     _filtered: list[FloatArray] = field(default_factory=list)

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from muas.prediction.base import FloatArray, Forecast, check_history
+from muas.data.windows import DEFAULT_WINDOW
+from muas.prediction.base import Forecast, check_history
+from muas.types import FloatArray
 
 
 def _line_fit(length: int) -> tuple[FloatArray, FloatArray]:
@@ -47,9 +49,9 @@ class ConstantVelocity:
     it feeds a risk estimate.
     """
 
-    history: int = 10
-    horizon: int = 20
-    step_s: float = 1.0
+    history: int = DEFAULT_WINDOW.history
+    horizon: int = DEFAULT_WINDOW.horizon
+    step_s: float = DEFAULT_WINDOW.step_s
     name: str = "cv"
 
     def forecast(self, history: FloatArray) -> Forecast:
@@ -77,9 +79,9 @@ class ConstantTurnRate:
     a least-squares line, as in :class:`ConstantVelocity`.
     """
 
-    history: int = 10
-    horizon: int = 20
-    step_s: float = 1.0
+    history: int = DEFAULT_WINDOW.history
+    horizon: int = DEFAULT_WINDOW.horizon
+    step_s: float = DEFAULT_WINDOW.step_s
     name: str = "ctr"
 
     def forecast(self, history: FloatArray) -> Forecast:

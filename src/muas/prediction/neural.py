@@ -15,8 +15,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from muas.prediction.base import FloatArray, Forecast, check_history
+from muas.data.windows import DEFAULT_WINDOW
+from muas.prediction.base import Forecast, check_history
 from muas.prediction.representation import Representation
+from muas.types import FloatArray
 
 Architecture = Literal["lstm", "cnn"]
 OutputMode = Literal["one-step", "direct"]
@@ -31,8 +33,8 @@ class NetworkSettings:
     """LSTM hidden units per layer, or CNN channels."""
     layers: int = 2
     output: OutputMode = "direct"
-    history: int = 10
-    horizon: int = 20
+    history: int = DEFAULT_WINDOW.history
+    horizon: int = DEFAULT_WINDOW.horizon
 
     @property
     def out_steps(self) -> int:

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from muas.data.table import TrajectoryTable
-from muas.data.windows import Split, Windows, make_windows, split_by_trajectory
+from muas.data.windows import DEFAULT_WINDOW, Split, Windows, make_windows, split_by_trajectory
 from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
 from muas.prediction.calibration import calibrate
@@ -24,6 +24,7 @@ from muas.prediction.ekf import KalmanPredictor
 from muas.prediction.fusion import fit_fusion
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, OutputMode
+from muas.prediction.registry import NETWORKS
 from muas.prediction.representation import RepresentationName
 from muas.prediction.training import EpochCallback, TrainLog, TrainSettings, train_network
 
@@ -69,10 +70,10 @@ class TrainingPlan:
     epochs: int | None = None
     """Override the preset's maximum epochs."""
     seed: int = 0
-    history: int = 10
-    horizon: int = 20
-    step_s: float = 1.0
-    networks: tuple[str, ...] = ("cnn", "lstm")
+    history: int = DEFAULT_WINDOW.history
+    horizon: int = DEFAULT_WINDOW.horizon
+    step_s: float = DEFAULT_WINDOW.step_s
+    networks: tuple[str, ...] = NETWORKS
     patience: int = 10
 
     def __post_init__(self) -> None:
@@ -80,9 +81,11 @@ class TrainingPlan:
             raise MuasInputError(
                 f"unknown preset {self.preset!r} (choose from {', '.join(PRESETS)})"
             )
-        unknown = set(self.networks) - {"cnn", "lstm"}
+        unknown = set(self.networks) - set(NETWORKS)
         if unknown:
-            raise MuasInputError(f"unknown network {sorted(unknown)[0]!r} (cnn, lstm)")
+            raise MuasInputError(
+                f"unknown network {sorted(unknown)[0]!r} ({', '.join(NETWORKS)})"
+            )
         if self.epochs is not None and self.epochs < 1:
             raise MuasInputError(f"--epochs must be >= 1, got {self.epochs}")
 

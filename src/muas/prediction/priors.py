@@ -2,7 +2,8 @@
 
 The RMSE(t) tables were measured on the validation split of a generated
 dataset (``muas generate --per-class 20 --seed 0``, Cessna 172, all five
-maneuver classes, 1 s step) when this version was released. They describe
+maneuver classes, the default window of :data:`muas.data.windows.DEFAULT_WINDOW`:
+L = 10, H = 20 at 1 s) when this version was released. They describe
 maneuvering general-aviation traffic; a model directory trained on your own
 data (``muas train``) gives calibrated ones.
 """
@@ -84,12 +85,12 @@ PRIOR_RMSE_M: dict[str, tuple[float, ...]] = {
         737.8,
     ),
 }
-"""Per-axis validation RMSE at steps 1..20 (1 s), metres."""
+"""Per-axis validation RMSE at steps 1..H of the default window, metres."""
 
 
 def physical_predictor(name: str) -> Calibrated:
-    """``cv``, ``ctr`` or ``ekf`` (L = 10, H = 20, 1 s) with its prior RMSE(t)."""
+    """``cv``, ``ctr`` or ``ekf`` on the default window, with its prior RMSE(t)."""
     makers = {"cv": ConstantVelocity, "ctr": ConstantTurnRate, "ekf": KalmanPredictor}
     if name not in makers:
-        raise MuasInputError(f"unknown physical predictor {name!r} (cv, ctr, ekf)")
+        raise MuasInputError(f"unknown physical predictor {name!r} ({', '.join(makers)})")
     return Calibrated(makers[name](), np.asarray(PRIOR_RMSE_M[name]))

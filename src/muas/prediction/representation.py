@@ -1,16 +1,17 @@
-"""Input representations for the networks.
+"""Input representations for the networks, and the Min–Max scaler of the first.
 
-``absolute`` (the paper): positions Min–Max scaled to [0, 1] with bounds
-fitted on the training split. A network on it must learn every place and
-heading it may meet; outside the training box it extrapolates.
+``absolute`` (the paper): positions Min–Max scaled to [0, 1] per axis with
+bounds fitted on the training split (:class:`MinMaxScaler`). A network on it
+must learn every place and heading it may meet; outside the training box it
+extrapolates. Its outputs are future positions on the same scale.
 
-``track`` (translation- and heading-invariant): displacements between
-consecutive samples, rotated about the vertical into a frame whose x axis is
-the history's least-squares ground track, and divided by per-axis scales
-fitted on training displacements. Outputs are per-step displacements in the
-same frame; outputs are future positions relative to the last history
-sample in that frame, on the same scales. A translated and rotated history
-gives the translated and rotated forecast, exactly.
+``track`` (translation- and heading-invariant): the inputs are displacements
+between consecutive samples, rotated about the vertical into a frame whose x
+axis is the history's least-squares ground track, and divided by per-axis
+scales fitted on training displacements. The outputs are future positions
+relative to the last history sample, in that frame and on those scales. A
+translated and rotated history gives the translated and rotated forecast,
+exactly.
 
 In both, output k is the position k steps ahead, so one network shape serves
 one-step (k = 1 only) and direct (all H at once) outputs.
@@ -18,15 +19,51 @@ one-step (k = 1 only) and direct (all H at once) outputs.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from muas.data.windows import MinMaxScaler
-from muas.prediction.base import FloatArray
+from muas.errors import MuasInputError
+from muas.types import FloatArray
 
 RepresentationName = Literal["absolute", "track"]
+
+
+@dataclass(frozen=True)
+class MinMaxScaler:
+    """Per-axis Min–Max scaling to [0, 1] (the paper's preprocessing, §3.1.1)."""
+
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
+
+    @classmethod
+    def fit(cls, values: FloatArray) -> MinMaxScaler:
+        """Fit on ``values`` of shape (..., 3): training data only."""
+        flat = np.asarray(values, dtype=float).reshape(-1, 3)
+        if flat.size == 0:
+            raise MuasInputError("cannot fit a scaler on no data")
+        low, high = flat.min(axis=0), flat.max(axis=0)
+        high = np.where(high - low < 1e-9, low + 1.0, high)  # a flat axis scales by 1
+        return cls(tuple(map(float, low)), tuple(map(float, high)))  # type: ignore[arg-type]
+
+    def transform(self, values: FloatArray) -> FloatArray:
+        low, high = np.asarray(self.low), np.asarray(self.high)
+        scaled: FloatArray = (np.asarray(values, dtype=float) - low) / (high - low)
+        return scaled
+
+    def inverse(self, values: FloatArray) -> FloatArray:
+        low, high = np.asarray(self.low), np.asarray(self.high)
+        restored: FloatArray = np.asarray(values, dtype=float) * (high - low) + low
+        return restored
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {"low": list(self.low), "high": list(self.high)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Sequence[float]]) -> MinMaxScaler:
+        return cls(tuple(data["low"]), tuple(data["high"]))  # type: ignore[arg-type]
 
 
 class Representation(Protocol):

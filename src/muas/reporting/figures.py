@@ -18,8 +18,7 @@ from muas.data.io import atomic_path
 from muas.data.table import TrajectoryTable
 from muas.data.windows import Windows
 from muas.risk.tdc import Cones
-
-FloatArray = NDArray[np.float64]
+from muas.types import FloatArray
 
 
 def save_figure(figure: Figure, path: Path, dpi: int = 120) -> Path:

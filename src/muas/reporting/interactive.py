@@ -12,8 +12,8 @@ import numpy as np
 import plotly.graph_objects as go
 
 from muas.data.table import TrajectoryTable
-from muas.prediction.base import FloatArray
 from muas.risk.tdc import Cones
+from muas.types import FloatArray
 
 CLASS_COLOURS = {
     "level": "#1f77b4",
@@ -22,7 +22,7 @@ CLASS_COLOURS = {
     "dive": "#d62728",
     "roll": "#9467bd",
 }
-MODEL_COLOURS = {
+MODEL_COLOURS = {  # one per name of muas.prediction.registry.PREDICTORS (a test checks)
     "cv": "#7f7f7f",
     "ctr": "#bcbd22",
     "ekf": "#17becf",

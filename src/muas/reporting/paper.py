@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 # Table 2: {maneuver: {metric: {model: metres}}}; the paper's "LSTM-EKF" is our "ekf-lstm".
-_T2_MODELS = ("lstm", "cnn", "ekf", "ekf-lstm")
+PAPER_TABLE2_MODELS = ("lstm", "cnn", "ekf", "ekf-lstm")
+"""The paper's Table 2 columns, in its order."""
 _T2_ROWS = {
     "s_turn": {
         "ADE": (145.79, 236.14, 249.57, 122.67),
@@ -37,7 +38,10 @@ _T2_ROWS = {
     },
 }
 PAPER_TABLE2: dict[str, dict[str, dict[str, float]]] = {
-    maneuver: {metric: dict(zip(_T2_MODELS, values, strict=True)) for metric, values in row.items()}
+    maneuver: {
+        metric: dict(zip(PAPER_TABLE2_MODELS, values, strict=True))
+        for metric, values in row.items()
+    }
     for maneuver, row in _T2_ROWS.items()
 }
 

@@ -19,9 +19,8 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.offline import get_plotlyjs
 
-from muas.prediction.base import MODEL_NAMES
-from muas.reporting.paper import PAPER_TABLE2, PAPER_TABLE3
-from muas.reporting.tables import CLASS_ORDER
+from muas.reporting.paper import PAPER_TABLE2, PAPER_TABLE2_MODELS, PAPER_TABLE3
+from muas.reporting.tables import TABLE2_METRICS, table2_layout
 from muas.simulation.table3 import sign_test_p
 
 DEPENDENCIES = (
@@ -96,14 +95,8 @@ def _cell(value: Any, css: str = "") -> str:
 
 def table2_html(table: pd.DataFrame) -> str:
     """Table 2 (rows of table2.csv) with the paper's LSTM, CNN, EKF and EKF-LSTM beside."""
-    models = [m for m in MODEL_NAMES if m in set(table["model"])]
-    paper_models = ("lstm", "cnn", "ekf", "ekf-lstm")
-    present = list(dict.fromkeys(table["maneuver"]))
-    classes = [c for c in CLASS_ORDER if c in present] + [
-        c for c in present if c not in CLASS_ORDER and c != "average"
-    ]
-    if "average" in present:
-        classes.append("average")
+    models, classes = table2_layout(table)
+    paper_models = PAPER_TABLE2_MODELS
     values = table.set_index(["maneuver", "metric", "model"])["value"]
     head = "".join(f"<th>{m}</th>" for m in models) + "".join(
         f'<th class="paper">paper {m}</th>' for m in paper_models
@@ -113,7 +106,7 @@ def table2_html(table: pd.DataFrame) -> str:
         f'<th class="label">metric</th>{head}</tr>'
     ]
     for maneuver in classes:
-        for metric in ("ADE", "FDE", "RMSE"):
+        for metric in TABLE2_METRICS:
             ours = "".join(
                 _cell(float(values.get((maneuver, metric, m), float("nan")))) for m in models
             )

@@ -4,28 +4,36 @@ from __future__ import annotations
 
 import pandas as pd
 
-from muas.prediction.base import MODEL_NAMES
-from muas.reporting.paper import PAPER_TABLE2, PAPER_TABLE3
+from muas.prediction.registry import PREDICTORS
+from muas.reporting.paper import PAPER_TABLE2, PAPER_TABLE2_MODELS, PAPER_TABLE3
 from muas.simulation.table3 import sign_test_p
 
 CLASS_ORDER = ("level", "circling", "s_turn", "dive", "roll")
+"""Row order of Table 2 (the paper's classes; others follow, then ``average``)."""
+TABLE2_METRICS = ("ADE", "FDE", "RMSE")
 
 
-def table2_markdown(table: pd.DataFrame, title: str = "Table 2: prediction errors (m)") -> str:
-    """``table2.csv`` rows as markdown: one row per (class, metric), our models then the paper's."""
-    models = [m for m in MODEL_NAMES if m in set(table["model"])]
+def table2_layout(table: pd.DataFrame) -> tuple[list[str], list[str]]:
+    """Columns (our predictors present, in registry order) and row classes of a Table 2 frame."""
+    models = [m for m in PREDICTORS if m in set(table["model"])]
     present = list(dict.fromkeys(table["maneuver"]))
     classes = (
         [c for c in CLASS_ORDER if c in present]
         + [c for c in present if c not in CLASS_ORDER and c != "average"]
         + (["average"] if "average" in present else [])
     )
-    paper_models = ["lstm", "cnn", "ekf", "ekf-lstm"]
+    return models, classes
+
+
+def table2_markdown(table: pd.DataFrame, title: str = "Table 2: prediction errors (m)") -> str:
+    """``table2.csv`` rows as markdown: one row per (class, metric), our models then the paper's."""
+    models, classes = table2_layout(table)
+    paper_models = PAPER_TABLE2_MODELS
     header = ["maneuver", "metric", *models, *[f"paper {m}" for m in paper_models]]
     lines = [f"### {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     values = table.set_index(["maneuver", "metric", "model"])["value"]
     for maneuver in classes:
-        for metric in ("ADE", "FDE", "RMSE"):
+        for metric in TABLE2_METRICS:
             ours = [f"{values.get((maneuver, metric, m), float('nan')):.1f}" for m in models]
             paper_row = PAPER_TABLE2.get(maneuver, {}).get(metric, {})
             theirs = [f"{paper_row[m]:.1f}" if m in paper_row else "–" for m in paper_models]

@@ -19,11 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from muas.data.windows import DEFAULT_WINDOW
 from muas.prediction.base import Predictor
 from muas.prediction.calibration import calibrate
 from muas.risk.base import RiskEstimator
 from muas.risk.encounter import path_from_forecast
-from muas.risk.tdc import FloatArray
+from muas.types import FloatArray
 
 
 @dataclass(frozen=True)
@@ -32,9 +33,9 @@ class EncounterWorld:
 
     noise_m: float = 5.0
     """Position measurement noise σ, m."""
-    history: int = 10
-    horizon: int = 20
-    step_s: float = 1.0
+    history: int = DEFAULT_WINDOW.history
+    horizon: int = DEFAULT_WINDOW.horizon
+    step_s: float = DEFAULT_WINDOW.step_s
     max_turn_dps: float = 3.0
     max_miss_m: float = 150.0
 

@@ -11,15 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from muas.data.resample import resample_table
 from muas.data.table import POSITION_COLUMNS, TableError, TrajectoryTable
 from muas.data.windows import at_step
 from muas.errors import MuasInputError
 from muas.prediction.base import Forecast, Predictor
-from muas.risk.base import RiskEstimator
-from muas.risk.tdc import Cones, FloatArray, RiskEstimate, TdcSettings, build_cones, sample_cones
+from muas.risk.base import RiskEstimate, RiskEstimator
+from muas.risk.tdc import Cones, TdcSettings, build_cones, sample_cones
+from muas.types import FloatArray
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,7 @@ def encounter_risk(
         intruder_history, intruder_predictor.forecast(intruder_history)
     )
     estimate = estimator.estimate(path_own, rmse_own, path_intruder, rmse_intruder, rng)
-    distance: NDArray[np.float64] = np.linalg.norm(own[index] - intruder[index], axis=-1)
+    distance: FloatArray = np.linalg.norm(own[index] - intruder[index], axis=-1)
     return EncounterRisk(
         t=grid[index] * step,
         estimate=estimate,

@@ -17,16 +17,9 @@ from typing import Literal
 
 import numpy as np
 
-from muas.risk.tdc import (
-    FloatArray,
-    RiskEstimate,
-    TdcSettings,
-    check_pair,
-    joint,
-    orthonormal_basis,
-    segment_distance_sq,
-    standard_error,
-)
+from muas.risk.base import RiskEstimate, check_pair
+from muas.risk.tdc import TdcSettings, orthonormal_basis, segment_distance_sq
+from muas.types import FloatArray
 
 
 def _at_levels(values: FloatArray, start: int, settings: TdcSettings) -> FloatArray:
@@ -104,6 +97,4 @@ class GaussianReference:
             # Closest approach along the straight segments between sampled times.
             closest = segment_distance_sq(separation[:, :, :-1], separation[:, :, 1:]).min(axis=-1)
             p[:, start] = np.mean(closest < s.separation_m**2, axis=-1)
-        se = standard_error(p, s.trials)
-        total, se_total = joint(p, se)
-        return RiskEstimate(p[:, 0], total, se[:, 0], se_total, p, total > s.alert_threshold)
+        return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold)

@@ -20,7 +20,6 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
-from functools import cache
 from pathlib import Path
 from typing import Any, Literal
 
@@ -30,22 +29,18 @@ import pandas as pd
 from muas.data.io import atomic_path, check_output_directory
 from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
-from muas.prediction.base import Predictor
-from muas.prediction.priors import physical_predictor
+from muas.prediction.registry import is_learned
 from muas.simulation.encounters import Encounter, EncounterSampler, SuiteSettings
-from muas.simulation.run import (
-    LEARNED,
-    Method,
-    SimulationSettings,
-    parse_method,
-    simulate,
-)
+from muas.simulation.methods import Method, in_loop_predictor, parse_method, resolve_method
+from muas.simulation.run import SimulationSettings, simulate
 
 log = logging.getLogger(__name__)
 
 Executor = Literal["local", "ray"]
 MARKER = "campaign.json"
 CHECKPOINT = "runs.checkpoint.jsonl"
+NOISE_LEVELS_M = (0.5, 1.0, 2.0)
+"""The paper's noise levels σ (m): a campaign's default."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +48,7 @@ class CampaignSettings:
     """A campaign: which cells, how many encounters, where to run."""
 
     encounters: int = 100
-    noise_levels: tuple[float, ...] = (0.5, 1.0, 2.0)
+    noise_levels: tuple[float, ...] = NOISE_LEVELS_M
     """σ of the position measurements, metres."""
     methods: tuple[str, ...] = ("mpc", "vo-mpc")
     seed: int = 0
@@ -79,7 +74,7 @@ class CampaignSettings:
         parsed = [parse_method(m) for m in self.methods]
         if len({m.name for m in parsed}) != len(parsed):
             raise MuasInputError("--methods lists a method twice")
-        if self.model_dir is None and any(m.predictor in LEARNED for m in parsed):
+        if self.model_dir is None and any(m.predictor and is_learned(m.predictor) for m in parsed):
             raise MuasInputError("a learned in-loop predictor needs --model-dir")
 
     def fingerprint(self) -> dict[str, Any]:
@@ -97,7 +92,8 @@ class Task:
     encounter: Encounter
     index: int
     noise_sigma_m: float
-    method: str
+    method: Method
+    """Parsed and resolved once per campaign: its in-loop predictor is named."""
     seed: int
     settings: SimulationSettings
     solver: str
@@ -105,45 +101,13 @@ class Task:
 
     @property
     def key(self) -> tuple[str, float, str]:
-        return (self.encounter.name, self.noise_sigma_m, self.method)
+        return (self.encounter.name, self.noise_sigma_m, self.method.name)
 
 
 def run_seed(seed: int, index: int, noise_sigma_m: float) -> int:
     """The seed of every method's run of encounter ``index`` at a noise level."""
     sequence = np.random.SeedSequence([seed, index, round(noise_sigma_m * 1000)])
     return int(sequence.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
-
-
-@cache
-def _learned(model_dir: str) -> dict[str, Predictor]:
-    # One load per worker process: a bundle is read once, then reused by every run.
-    import torch
-
-    from muas.prediction.store import load_bundle
-
-    # One thread per worker: the campaign's parallelism is its processes.
-    torch.set_num_threads(1)
-    return load_bundle(model_dir).predictors
-
-
-def predictor_name(method: Method, model_dir: str | None) -> str:
-    """The in-loop predictor a method uses (see :func:`in_loop_predictor`)."""
-    if method.predictor is not None:
-        return method.predictor
-    return "ekf-lstm" if model_dir is not None else "ctr"
-
-
-def in_loop_predictor(method: Method, model_dir: str | None) -> Predictor:
-    """The method's predictor: its suffix, else the trained EKF-LSTM, else ``ctr``."""
-    name = predictor_name(method, model_dir)
-    if name in LEARNED:
-        if model_dir is None:
-            raise MuasInputError(f"method {method.name!r} needs --model-dir")
-        predictors = _learned(model_dir)
-        if name not in predictors:
-            raise MuasInputError(f"{model_dir} has no {name!r} model")
-        return predictors[name]
-    return physical_predictor(name)
 
 
 def _task_row(task: Task) -> dict[str, Any]:
@@ -153,8 +117,8 @@ def _task_row(task: Task) -> dict[str, Any]:
         "index": task.index,
         "kind": task.encounter.kind,
         "noise": task.noise_sigma_m,
-        "method": task.method,
-        "predictor": predictor_name(parse_method(task.method), task.model_dir),
+        "method": task.method.name,
+        "predictor": task.method.predictor,
         "seed": task.seed,
         **{f"geometry_{k}": v for k, v in task.encounter.geometry.items()},
     }
@@ -162,13 +126,12 @@ def _task_row(task: Task) -> dict[str, Any]:
 
 def run_task(task: Task) -> dict[str, Any]:
     """Fly one task; any exception becomes a failed row, never a crash."""
-    method = parse_method(task.method)
     row = _task_row(task)
     try:
-        predictor = in_loop_predictor(method, task.model_dir)
+        predictor = in_loop_predictor(task.method, task.model_dir)
         record = simulate(
             task.encounter,
-            method,
+            task.method,
             predictor,
             task.noise_sigma_m,
             task.seed,
@@ -187,6 +150,7 @@ def make_tasks(settings: CampaignSettings, dataset: TrajectoryTable | None) -> l
     """Every run of the campaign, in a fixed order."""
     sampler = EncounterSampler(0.1, settings.suite, dataset, settings.preset)
     encounters = [sampler.draw(i, settings.seed) for i in range(settings.encounters)]
+    methods = [resolve_method(parse_method(m), settings.model_dir) for m in settings.methods]
     return [
         Task(
             encounter,
@@ -200,7 +164,7 @@ def make_tasks(settings: CampaignSettings, dataset: TrajectoryTable | None) -> l
         )
         for i, encounter in enumerate(encounters)
         for sigma in settings.noise_levels
-        for method in settings.methods
+        for method in methods
     ]
 
 

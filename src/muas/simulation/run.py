@@ -9,49 +9,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from muas.control import AvoidanceSettings, make_controller, step_state, uav_preset
+from muas.control import AvoidanceSettings, UavModel, make_controller, step_state, uav_preset
 from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
-from muas.prediction.base import FloatArray, Predictor
-from muas.risk.tdc import TdcSettings
+from muas.prediction.base import Predictor
+from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
 from muas.simulation.encounters import Encounter
-from muas.simulation.monitor import MonitorSettings, SafetyMonitor
-
-BASE_METHODS = ("none", "mpc", "vo-mpc", "vo-mpc-alert", "mpc-long")
-"""SPEC §8 method names; a ``:PREDICTOR`` suffix picks the intruder predictor."""
-PHYSICAL = ("cv", "ctr", "ekf")
-LEARNED = ("cnn", "lstm", "ekf-lstm")
-
-
-@dataclass(frozen=True)
-class Method:
-    """A parsed method name: avoidance configuration and in-loop predictor."""
-
-    name: str
-    base: str
-    predictor: str | None
-    """None: the default (the trained EKF-LSTM when a model directory is given, else ctr)."""
-
-    @property
-    def controller(self) -> str | None:
-        return None if self.base == "none" else ("vo-mpc" if "vo" in self.base else "mpc")
-
-    @property
-    def activation(self) -> str:
-        return "alert" if self.base == "vo-mpc-alert" else "range"
-
-
-def parse_method(name: str) -> Method:
-    """``vo-mpc``, ``mpc-long:cv``, ... (SPEC §8)."""
-    base, _, predictor = name.strip().partition(":")
-    if base not in BASE_METHODS:
-        raise MuasInputError(f"unknown method {base!r} (choose from {', '.join(BASE_METHODS)})")
-    if predictor and predictor not in PHYSICAL + LEARNED:
-        raise MuasInputError(
-            f"unknown predictor {predictor!r} in method {name!r} "
-            f"(choose from {', '.join(PHYSICAL + LEARNED)})"
-        )
-    return Method(name.strip(), base, predictor or None)
+from muas.simulation.methods import Method
+from muas.types import FloatArray
 
 
 @dataclass(frozen=True)
@@ -62,12 +27,37 @@ class SimulationSettings:
     """A run fails if the 3-D separation ever falls below this."""
     avoidance: AvoidanceSettings = field(default_factory=AvoidanceSettings)
     """d_min (25 m) and the VO's combined radius (25 m)."""
-    tdc: TdcSettings = field(default_factory=TdcSettings)
-    """D_s = 40 m, P_t = 0.1, 1000 trials (the paper's)."""
+    monitor: MonitorSettings = field(default_factory=MonitorSettings)
+    """The safety monitor's settings (TDC D_s = 40 m, P_t = 0.1, 1000 trials; VO range
+    75 m; release 3 s). Its noise level and VO activation are set per run from the
+    run's noise and method."""
     long_horizon: int = 40
     """Horizon of ``mpc-long`` (4 s), steps."""
-    vo_range_m: float = 75.0
-    release_s: float = 3.0
+
+
+def build_monitor(
+    method: Method,
+    predictor: Predictor,
+    model: UavModel,
+    path: NominalPath,
+    noise_sigma_m: float,
+    rng: np.random.Generator,
+    settings: SimulationSettings | None = None,
+    solver: str = "osqp",
+) -> SafetyMonitor:
+    """The one place that wires a method's parts into a :class:`SafetyMonitor`: the
+    controller (with the longer horizon for ``mpc-long``), the monitor settings for this
+    noise level and VO activation, and the default trackers, estimator and alerting."""
+    settings = settings or SimulationSettings()
+    controller = None
+    if method.controller is not None:
+        if method.long_horizon:
+            model = model.with_horizon(settings.long_horizon)
+        controller = make_controller(method.controller, solver, model, settings.avoidance)
+    monitor_settings = replace(
+        settings.monitor, noise_sigma_m=noise_sigma_m, vo_activation=method.activation
+    )
+    return SafetyMonitor(model, path, predictor, controller, monitor_settings, rng)
 
 
 @dataclass(frozen=True)
@@ -150,23 +140,14 @@ def simulate(
         raise MuasInputError(
             f"encounter step {encounter.dt_s} s differs from the UAV's {model.dt_s} s"
         )
-    controller = None
-    if method.controller is not None:
-        if method.base == "mpc-long":
-            model = model.with_horizon(settings.long_horizon)
-        controller = make_controller(method.controller, solver, model, settings.avoidance)
-    monitor_settings = MonitorSettings(
-        noise_sigma_m=noise_sigma_m,
-        tdc=settings.tdc,
-        vo_activation="alert" if method.activation == "alert" else "range",
-        vo_range_m=settings.vo_range_m,
-        release_s=settings.release_s,
-    )
     noise_rng, process_rng, risk_rng = (
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
     )
     path = encounter.nominal
-    monitor = SafetyMonitor(model, path, predictor, controller, monitor_settings, risk_rng)
+    monitor = build_monitor(
+        method, predictor, model, path, noise_sigma_m, risk_rng, settings, solver
+    )
+    model = monitor.model
     steps = encounter.steps
     t: FloatArray = np.arange(steps + 1, dtype=np.float64) * encounter.dt_s
     state = np.concatenate([encounter.own_position, encounter.own_velocity])
@@ -229,7 +210,9 @@ def simulate(
 
 
 def with_tdc(settings: SimulationSettings, **changes: Any) -> SimulationSettings:
-    return replace(settings, tdc=replace(settings.tdc, **changes))
+    """``settings`` with the monitor's TDC settings changed (e.g. ``trials=200``)."""
+    monitor = settings.monitor
+    return replace(settings, monitor=replace(monitor, tdc=replace(monitor.tdc, **changes)))
 
 
 def record_table(record: RunRecord) -> TrajectoryTable:

@@ -6,6 +6,7 @@ import math
 from itertools import combinations
 
 import pandas as pd
+from scipy.stats import binomtest
 
 TABLE3_COLUMNS = (
     "noise",
@@ -18,14 +19,12 @@ TABLE3_COLUMNS = (
 """SPEC §8's columns, first; more follow."""
 
 
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion, in [0, 1]."""
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion, in [0, 1] (NaN, NaN when ``n`` is 0)."""
     if n == 0:
         return math.nan, math.nan
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
+    interval = binomtest(successes, n).proportion_ci(confidence, method="wilson")
+    return float(interval.low), float(interval.high)
 
 
 def table3(runs: pd.DataFrame) -> pd.DataFrame:
@@ -104,13 +103,11 @@ def paired_counts(runs: pd.DataFrame) -> pd.DataFrame:
 
 
 def sign_test_p(only_a: int, only_b: int) -> float:
-    """Two-sided exact sign (McNemar) test on the discordant pairs."""
+    """Two-sided exact sign (McNemar) test on the discordant pairs (1 when there are none)."""
     n = only_a + only_b
     if n == 0:
         return 1.0
-    k = min(only_a, only_b)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2**n
-    return float(min(1.0, 2 * tail))
+    return float(binomtest(only_a, n, 0.5).pvalue)
 
 
 __all__ = ["TABLE3_COLUMNS", "paired_counts", "sign_test_p", "table3", "wilson_interval"]

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from muas.data.generate.aircraft import AIRFRAMES, airframe
+from muas.data.generate.aircraft import airframe
 from muas.data.generate.flight import FlightRecord, FlightRejected, FlightSpec, fly
 from muas.data.generate.maneuvers import MANEUVERS, draw_entry
 from muas.data.geo import GeodeticOrigin, geodetic_to_enu
@@ -102,6 +102,8 @@ class GenerationReport:
     """Trajectories that failed every attempt (not written)."""
     rejected: Counter[str] = field(default_factory=Counter)
     """Rejected flights by reason (numbers stripped, so reasons group)."""
+    examples: dict[str, str] = field(default_factory=dict)
+    """The first rejection seen of each reason, with its numbers."""
     wall_s: float = 0.0
     per_class: dict[str, dict[str, float]] = field(default_factory=dict)
     """Median facts per class: speed, altitude change, heading change, bank, load."""
@@ -112,8 +114,16 @@ class GenerationReport:
             f"in {self.wall_s:.1f} s ({self.given_up} given up)"
         ]
         for reason, count in self.rejected.most_common():
-            out.append(f"rejected {count}: {reason}")
+            example = self.examples.get(reason, reason)
+            label = f"rejected {count}:" if count == 1 else f"rejected {count}, e.g."
+            out.append(f"{label} {example}")
         return out
+
+    def reject(self, reason: str) -> None:
+        """Count a rejected flight under its reason (numbers stripped), keeping an example."""
+        key = _reason_key(reason)
+        self.rejected[key] += 1
+        self.examples.setdefault(key, reason)
 
 
 @dataclass(frozen=True)
@@ -214,7 +224,8 @@ def generate_dataset(
         results = pool.map(_run_task, [(settings, t) for t in tasks], chunksize=chunk)
         for task, (record, model, reasons) in zip(tasks, results, strict=True):
             report.attempts += len(reasons) + (record is not None)
-            report.rejected.update(_reason_key(r) for r in reasons)
+            for reason in reasons:
+                report.reject(reason)
             if record is None:
                 report.given_up += 1
             else:
@@ -269,8 +280,3 @@ def _median_facts(items: list[dict[str, Any]]) -> dict[str, float]:
         "max_bank_deg": float(np.median([f["max_bank_deg"] for f in items])),
         "max_load_factor": float(np.median([f["max_load_factor"] for f in items])),
     }
-
-
-def available_aircraft() -> list[str]:
-    """Models ``--aircraft`` accepts."""
-    return list(AIRFRAMES)

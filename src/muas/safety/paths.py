@@ -8,7 +8,7 @@ from typing import Protocol
 import numpy as np
 
 from muas.errors import MuasInputError
-from muas.prediction.base import FloatArray
+from muas.types import FloatArray
 
 
 class NominalPath(Protocol):

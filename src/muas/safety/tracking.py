@@ -6,18 +6,26 @@ structure (state [p, v, a], H = [I, 0]) and a piecewise-constant jerk
 process noise, and hands the filtered positions to the predictor (whose
 EKF-LSTM filters them again at its own step) and the velocity estimate and
 its covariance to the controller (W of Lemma 1).
+
+The filter's predict/update steps are the kernels of :mod:`muas.prediction.ekf`
+(one Kalman filter in muas); this module only sets its noise for the control
+rate. The EKF–LSTM tracking filter (:class:`muas.prediction.fusion.EkfLstmTracker`)
+runs at the predictor's step and is not used in the loop: its LSTM prior needs
+a 1 s history, while measurements arrive every 0.1 s.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
-from muas.control.scenarios import KinematicIntruder
-from muas.prediction.base import FloatArray
+from muas.control.kinematics import KinematicIntruder
 from muas.prediction.ekf import MEASUREMENT, STATE_SIZE, ca_transition, kf_predict, kf_update
+from muas.types import FloatArray
 
 
 def jerk_noise(dt_s: float, jerk_sigma: float) -> FloatArray:
@@ -25,6 +33,41 @@ def jerk_noise(dt_s: float, jerk_sigma: float) -> FloatArray:
     g = np.array([dt_s**3 / 6, dt_s**2 / 2, dt_s], dtype=np.float64) * jerk_sigma
     result: FloatArray = np.kron(np.outer(g, g), np.eye(3)).astype(np.float64)
     return result
+
+
+class Tracker(Protocol):
+    """Filters one aircraft's position measurements at the control step."""
+
+    @property
+    def state(self) -> FloatArray:
+        """(9,) filtered [p, v, a]."""
+        ...
+
+    @property
+    def velocity_covariance(self) -> FloatArray:
+        """(3, 3) covariance of the velocity estimate, (m/s)²."""
+        ...
+
+    def start(self, position: FloatArray, velocity: FloatArray | None = None) -> None:
+        """Initialise at a position (3,) m and, if known, a velocity (3,) m/s."""
+        ...
+
+    def update(self, measurement: FloatArray) -> FloatArray:
+        """Fuse a position measurement (3,) m; returns the filtered [p, v] (6,)."""
+        ...
+
+
+TrackerFactory = Callable[[], Tracker]
+"""Makes a fresh tracker (one per aircraft, anew at every encounter)."""
+
+
+def kalman_trackers(dt_s: float, measurement_sigma_m: float, jerk_sigma: float) -> TrackerFactory:
+    """The default factory: :class:`KalmanTracker` at ``dt_s`` with the given noise."""
+
+    def make() -> Tracker:
+        return KalmanTracker(dt_s, measurement_sigma_m, jerk_sigma)
+
+    return make
 
 
 @dataclass

@@ -6,13 +6,18 @@ returns a :class:`Decision`: the collision risk, whether an alert is up, the
 acceleration to command, and why. The simulator drives it exactly as a
 flight stack would; nothing in it knows the truth.
 
-Per step: both aircraft are filtered (:class:`KalmanTracker`); at each
-predictor step (1 s) both are forecast from their filtered histories and the
-TDC estimator gives P_c and P_total; an alert (P_total above the threshold)
-or the intruder inside the VO activation range switches the UAV from its
-nominal path to the avoidance controller, whose first control is applied.
-The UAV returns to its nominal path once no alert has been raised for
-``release_s`` and the aircraft are diverging.
+Per step: both aircraft are filtered (a :class:`~muas.safety.tracking.Tracker`
+each); at each predictor step (1 s) both are forecast from their filtered
+histories and the risk estimator gives P_c and P_total; the alerting rule
+turns that into an alert; an alert or the intruder inside the VO activation
+range switches the UAV from its nominal path to the avoidance controller,
+whose first control is applied. The UAV returns to its nominal path once no
+alert has been raised for ``release_s`` and the aircraft are diverging.
+
+The monitor takes its parts: the trackers (a factory), the predictor, the risk
+estimator, the controller and the alerting rule. Left out, the trackers, the
+estimator and the rule are the paper's (Kalman trackers, TDC, threshold on
+P_total), built from :class:`MonitorSettings`.
 """
 
 from __future__ import annotations
@@ -28,22 +33,28 @@ import numpy as np
 from muas.control.base import Controller, ControlProblem, ControlResult
 from muas.control.model import UavModel, saturate_control
 from muas.errors import MuasInputError
-from muas.prediction.base import FloatArray, Predictor
+from muas.prediction.base import Predictor
+from muas.risk.base import RiskEstimator
 from muas.risk.encounter import path_from_forecast
 from muas.risk.tdc import TdcEstimator, TdcSettings
-from muas.simulation.paths import NominalPath
-from muas.simulation.tracking import KalmanTracker, turn_extrapolation
+from muas.safety.alerting import AlertRule, ThresholdAlert
+from muas.safety.paths import NominalPath
+from muas.safety.tracking import TrackerFactory, kalman_trackers, turn_extrapolation
+from muas.types import FloatArray
 
 Mode = Literal["nominal", "avoid"]
 Activation = Literal["range", "alert"]
 ControlPrediction = Literal["tracker", "forecast"]
+
+NOISE_SIGMA_M = 1.0
+"""σ of the position measurements when nothing else is said (one run, one scenario), m."""
 
 
 @dataclass(frozen=True)
 class MonitorSettings:
     """How the monitor decides; the defaults are the paper's where it gives them."""
 
-    noise_sigma_m: float = 1.0
+    noise_sigma_m: float = NOISE_SIGMA_M
     """σ of the position measurements the trackers assume, metres."""
     tdc: TdcSettings = field(default_factory=TdcSettings)
     """The risk estimator's settings (paper: D_s = 40 m, P_t = 0.1, 1000 trials)."""
@@ -117,13 +128,32 @@ class SafetyMonitor:
         controller: Controller | None,
         settings: MonitorSettings | None = None,
         rng: np.random.Generator | None = None,
+        *,
+        trackers: TrackerFactory | None = None,
+        estimator: RiskEstimator | None = None,
+        alerting: AlertRule | None = None,
     ) -> None:
+        """Args:
+        model: the UAV (control step, horizon, limits).
+        path: its nominal path.
+        predictor: forecasts both aircraft at its own step from filtered histories.
+        controller: the avoidance controller (None: never avoids, ``none``).
+        settings: thresholds and ranges; the defaults are the paper's.
+        rng: the risk estimator's random numbers.
+        trackers: makes one tracker per aircraft (default: Kalman at the control step).
+        estimator: the risk estimator (default: TDC with ``settings.tdc``).
+        alerting: the alerting rule (default: P_total above ``settings.tdc.alert_threshold``).
+        """
         self.model = model
         self.path = path
         self.predictor = predictor
         self.controller = controller
         self.settings = settings or MonitorSettings()
         self.rng = rng if rng is not None else np.random.default_rng(0)
+        s = self.settings
+        self.trackers = trackers or kalman_trackers(model.dt_s, s.noise_sigma_m, s.jerk_sigma)
+        self.estimator: RiskEstimator = estimator or TdcEstimator(s.tdc)
+        self.alerting: AlertRule = alerting or ThresholdAlert(s.tdc.alert_threshold)
         ratio = predictor.step_s / model.dt_s
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise MuasInputError(
@@ -136,14 +166,13 @@ class SafetyMonitor:
             raise MuasInputError(
                 f"the predictor forecasts {predictor.horizon} steps; the TDC needs {needed}"
             )
-        self._estimator = TdcEstimator(self.settings.tdc)
         self.reset()
 
     def reset(self) -> None:
         """Forget everything (a new encounter)."""
-        s = self.settings
-        self._own = KalmanTracker(self.model.dt_s, s.noise_sigma_m, s.jerk_sigma)
-        self._intruder = KalmanTracker(self.model.dt_s, s.noise_sigma_m, s.jerk_sigma)
+        self._own = self.trackers()
+        self._intruder = self.trackers()
+        self.alerting.reset()
         length = (self.predictor.history - 1) * self._ratio + 1
         self._history: deque[FloatArray] = deque(maxlen=length)
         self._steps = 0
@@ -167,10 +196,10 @@ class SafetyMonitor:
         window = np.stack(list(self._history)[:: self._ratio], axis=1)  # (2, L, 3)
         forecast = self.predictor.forecast(window)
         path, rmse = path_from_forecast(window, forecast)
-        estimate = self._estimator.estimate(path[:1], rmse[:1], path[1:], rmse[1:], self.rng)
+        estimate = self.estimator.estimate(path[:1], rmse[:1], path[1:], rmse[1:], self.rng)
         self._p_step = float(estimate.p_step[0])
         self._p_total = float(estimate.p_total[0])
-        self._alert = bool(estimate.alert[0])
+        self._alert = self.alerting.update(estimate)
         self._forecast_t = t
         self._forecast_path = path[1]
         return True
