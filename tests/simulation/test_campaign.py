@@ -18,7 +18,7 @@ import pytest
 from muas.data import write_table
 from muas.simulation import CampaignSettings, SimulationSettings, SuiteSettings, run_campaign
 from muas.simulation.campaign import CHECKPOINT, Task, make_tasks, run_local, run_task
-from muas.simulation.run import with_tdc
+from muas.simulation.wiring import with_tdc
 
 # Short encounters and fewer Monte Carlo trials keep these tests to seconds.
 SUITE = SuiteSettings(time_to_cpa_s=(10.0, 12.0), after_cpa_s=4.0)

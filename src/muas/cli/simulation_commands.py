@@ -39,9 +39,10 @@ from muas.simulation import simulate as simulate_run
 from muas.simulation.campaign import CHECKPOINT, MARKER, prepare_folder
 from muas.simulation.encounters import Encounter
 from muas.simulation.methods import in_loop_predictor
-from muas.simulation.run import record_table, with_tdc
+from muas.simulation.run import record_table
 from muas.simulation.scenario_file import Scenario
 from muas.simulation.table3 import TABLE3_COLUMNS
+from muas.simulation.wiring import with_tdc
 
 _CAMPAIGN = CampaignSettings()
 

@@ -51,7 +51,7 @@ from muas.reporting.tables import table2_markdown, table3_markdown
 from muas.risk import Cones, TdcSettings
 from muas.safety import NOISE_SIGMA_M
 from muas.simulation import NOISE_LEVELS_M, CampaignSettings, EncounterSampler, paired_counts
-from muas.simulation.run import SimulationSettings, with_tdc
+from muas.simulation.wiring import SimulationSettings, with_tdc
 
 log = logging.getLogger("muas")
 Stage = Callable[[str], None]

@@ -39,7 +39,8 @@ from muas.risk.encounter import cones_at, encounter_risk
 from muas.safety import NOISE_SIGMA_M
 from muas.simulation import CampaignSettings, EncounterSampler, paired_counts, run_campaign, table3
 from muas.simulation.methods import in_loop_predictor, parse_method
-from muas.simulation.run import SimulationSettings, record_table, simulate
+from muas.simulation.run import record_table, simulate
+from muas.simulation.wiring import SimulationSettings
 from muas.types import FloatArray
 
 Progress = Callable[[int, int], None]

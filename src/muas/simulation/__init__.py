@@ -12,15 +12,10 @@ Public API::
 from muas.simulation.campaign import NOISE_LEVELS_M, CampaignSettings, run_campaign
 from muas.simulation.encounters import Encounter, EncounterSampler, SuiteSettings
 from muas.simulation.methods import BASE_METHODS, Method, parse_method, resolve_method
-from muas.simulation.run import (
-    RunRecord,
-    SimulationSettings,
-    build_monitor,
-    run_metrics,
-    simulate,
-)
+from muas.simulation.run import RunRecord, run_metrics, simulate
 from muas.simulation.scenario_file import Scenario, load_scenario
 from muas.simulation.table3 import paired_counts, table3
+from muas.simulation.wiring import SimulationSettings, build_monitor, with_tdc
 
 __all__ = [
     "BASE_METHODS",
@@ -42,4 +37,5 @@ __all__ = [
     "run_metrics",
     "simulate",
     "table3",
+    "with_tdc",
 ]

@@ -32,7 +32,8 @@ from muas.errors import MuasInputError
 from muas.prediction.registry import is_learned
 from muas.simulation.encounters import Encounter, EncounterSampler, SuiteSettings
 from muas.simulation.methods import Method, in_loop_predictor, parse_method, resolve_method
-from muas.simulation.run import SimulationSettings, simulate
+from muas.simulation.run import simulate
+from muas.simulation.wiring import SimulationSettings
 
 log = logging.getLogger(__name__)
 

@@ -1,0 +1,65 @@
+"""Wiring a method's parts into a safety monitor: the one place that does it.
+
+:class:`SimulationSettings` is what every run of a campaign shares;
+:func:`build_monitor` turns a method (:mod:`muas.simulation.methods`), a
+predictor and those settings into a :class:`~muas.safety.SafetyMonitor`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from muas.control import AvoidanceSettings, UavModel, make_controller
+from muas.prediction.base import Predictor
+from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
+from muas.simulation.methods import Method
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """What every run of a campaign shares."""
+
+    collision_distance_m: float = 10.0
+    """A run fails if the 3-D separation ever falls below this."""
+    avoidance: AvoidanceSettings = field(default_factory=AvoidanceSettings)
+    """d_min (25 m) and the VO's combined radius (25 m)."""
+    monitor: MonitorSettings = field(default_factory=MonitorSettings)
+    """The safety monitor's settings (TDC D_s = 40 m, P_t = 0.1, 1000 trials; VO range
+    75 m; release 3 s). Its noise level and VO activation are set per run from the
+    run's noise and method."""
+    long_horizon: int = 40
+    """Horizon of ``mpc-long`` (4 s), steps."""
+
+
+def build_monitor(
+    method: Method,
+    predictor: Predictor,
+    model: UavModel,
+    path: NominalPath,
+    noise_sigma_m: float,
+    rng: np.random.Generator,
+    settings: SimulationSettings | None = None,
+    solver: str = "osqp",
+) -> SafetyMonitor:
+    """The one place that wires a method's parts into a :class:`SafetyMonitor`: the
+    controller (with the longer horizon for ``mpc-long``), the monitor settings for this
+    noise level and VO activation, and the default trackers, estimator and alerting."""
+    settings = settings or SimulationSettings()
+    controller = None
+    if method.controller is not None:
+        if method.long_horizon:
+            model = model.with_horizon(settings.long_horizon)
+        controller = make_controller(method.controller, solver, model, settings.avoidance)
+    monitor_settings = replace(
+        settings.monitor, noise_sigma_m=noise_sigma_m, vo_activation=method.activation
+    )
+    return SafetyMonitor(model, path, predictor, controller, monitor_settings, rng)
+
+
+def with_tdc(settings: SimulationSettings, **changes: Any) -> SimulationSettings:
+    """``settings`` with the monitor's TDC settings changed (e.g. ``trials=200``)."""
+    monitor = settings.monitor
+    return replace(settings, monitor=replace(monitor, tdc=replace(monitor.tdc, **changes)))
