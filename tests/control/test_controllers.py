@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from functools import cache
 
@@ -20,9 +21,16 @@ from muas.control import (
     uav_preset,
 )
 from muas.control.geometry import lemma1_margin, outside_cone, vo_rows
+from muas.control.linearise import (
+    VoSideMemory,
+    VoSideSettings,
+    constraint_rows,
+    intruder_velocities,
+)
 from muas.control.model import UavModel, saturate_control, step_state
 from muas.control.scenarios import FlownEncounter, KinematicIntruder, fly, standard_encounter
 from muas.errors import MuasInputError
+from muas.safety.tracking import KalmanTracker
 
 ALL = [(m, s) for m in ("mpc", "vo-mpc") for s in ("osqp", "ipopt")]
 ENCOUNTERS = ("head-on", "crossing", "overtaking", "turning")
@@ -249,3 +257,142 @@ def test_plant_saturates_and_presets_are_documented() -> None:
         uav_preset("glider")
     with pytest.raises(MuasInputError, match="unknown solver"):
         make_controller("mpc", "gurobi")
+
+
+# -- the VO side with hysteresis ------------------------------------------------
+
+
+def _noisy_head_on_rows(memory: VoSideMemory | None, steps: int = 100) -> list[np.ndarray]:
+    """Sides used at the first VO row over ``steps`` control steps of a straight head-on
+    (2 m lateral miss, 70 m/s closure, from 900 m), both aircraft measured with σ = 2 m
+    and tracked by the monitor's Kalman tracker (the controller sees the estimates)."""
+    model, settings = DEFAULT, AvoidanceSettings()
+    dt, offsets = model.dt_s, np.arange(model.horizon + 1) * model.dt_s
+    rng = np.random.default_rng(3)
+    own_tracker, intruder_tracker = KalmanTracker(dt, 2.0, 3.0), KalmanTracker(dt, 2.0, 3.0)
+    sides = []
+    for i in range(steps + 20):
+        t = i * dt
+        own = own_tracker.update(np.array([20.0 * t, 0.0, 300.0]) + rng.normal(0, 2.0, 3))
+        intruder = intruder_tracker.update(
+            np.array([900.0 - 50.0 * t, 2.0, 300.0]) + rng.normal(0, 2.0, 3)
+        )
+        if i < 20:
+            continue  # the trackers settle
+        guess = np.column_stack(
+            [own[:3] + offsets[:, None] * own[3:], np.tile(own[3:], (model.horizon + 1, 1))]
+        )
+        problem = ControlProblem(
+            own,
+            guess.copy(),
+            intruder[:3] + offsets[:, None] * intruder[3:],
+            own_tracker.velocity_covariance + intruder_tracker.velocity_covariance,
+            vo_active=True,
+        )
+        rows = constraint_rows(problem, guess, model, settings, True, side_memory=memory)
+        assert rows.vo_active[0]
+        # The side is the normal's part across the line of sight (n = cos α·ŵ − sin α·r̂).
+        axis = problem.intruder_positions[1] - guess[1, :3]
+        axis /= np.linalg.norm(axis)
+        lean = rows.vo_normal[0] - (rows.vo_normal[0] @ axis) * axis
+        sides.append(lean / np.linalg.norm(lean))
+    return sides
+
+
+def _flips(sides: list[np.ndarray]) -> int:
+    return sum(int(a @ b < 0) for a, b in itertools.pairwise(sides))
+
+
+def test_vo_side_memory_keeps_one_side_through_noise_where_the_lean_rule_flips() -> None:
+    # σ = 2 m makes the tracked lateral relative velocity ~1 m/s of noise on a
+    # 70 m/s closure with no true lean: the per-step rule follows the noise.
+    assert _flips(_noisy_head_on_rows(None)) >= 2
+    memory = VoSideMemory()
+    sides = _noisy_head_on_rows(memory)
+    assert len(sides) == 100
+    assert _flips(sides) == 0
+    assert memory.flips == 0
+    # One side throughout: every step's side within 90° of the first.
+    assert min(float(side @ sides[0]) for side in sides) > 0
+
+
+def test_vo_side_memory_flips_only_on_a_clear_and_lasting_lean() -> None:
+    settings = VoSideSettings(flip_ratio=0.1, flip_steps=5)
+    memory = VoSideMemory(settings)
+    r = np.tile([100.0, 0.0, 0.0], (3, 1))  # intruder ahead, approaching at 50 m/s
+
+    def lean(lateral_y: float) -> np.ndarray:
+        return memory.leans(r, np.tile([50.0, lateral_y, 0.0], (3, 1)))[0]
+
+    assert lean(-3.0) @ [0.0, -1.0, 0.0] == pytest.approx(1.0)  # first choice: the lean
+    # Clearly on the other side (6 m/s > 0.1 · 50 m/s) for 4 steps: kept ...
+    for _ in range(4):
+        assert lean(6.0)[1] == pytest.approx(-1.0)
+    assert lean(-1.0)[1] == pytest.approx(-1.0)  # ... an agreeing step restarts the count
+    for _ in range(4):
+        assert lean(6.0)[1] == pytest.approx(-1.0)
+    # A lean on the other side but under the threshold never flips it.
+    for _ in range(20):
+        assert lean(4.0)[1] == pytest.approx(-1.0)
+    assert memory.flips == 0
+    # The 5th clear step in a row flips it.
+    for _ in range(4):
+        lean(6.0)
+    assert lean(6.0)[1] == pytest.approx(1.0)
+    assert memory.flips == 1
+    memory.reset()
+    assert memory.side is None
+    assert memory.flips == 0
+    assert lean(-3.0)[1] == pytest.approx(-1.0)
+
+
+def test_vo_side_memory_is_forgotten_once_the_conflict_is_over() -> None:
+    memory = VoSideMemory(VoSideSettings(flip_steps=2))
+    ahead = np.tile([100.0, 0.0, 0.0], (3, 1))
+    memory.leans(ahead, np.tile([50.0, -3.0, 0.0], (3, 1)))
+    assert memory.side is not None
+    memory.leans(ahead, np.tile([-50.0, 3.0, 0.0], (3, 1)))  # diverging: one step, kept
+    assert memory.side is not None
+    memory.leans(ahead, np.tile([-50.0, 3.0, 0.0], (3, 1)))
+    assert memory.side is None
+
+
+def test_without_a_memory_the_rows_are_the_papers() -> None:
+    # side_memory=None (the default) takes each step's own lean; a memory only
+    # acts (and learns) where the VO rows are on.
+    model, settings = DEFAULT, AvoidanceSettings()
+    problem, intruder = _vo_problem(model)
+    guess = _reference(problem.state[:3], problem.state[3:], model)
+    plain = constraint_rows(problem, guess, model, settings, True)
+    expected, _ = vo_rows(
+        intruder[1:] - guess[1:, :3],
+        guess[1:, 3:] - intruder_velocities(intruder, model.dt_s)[1:],
+        settings.vo_radius_m,
+    )
+    np.testing.assert_array_equal(plain.vo_normal, expected)
+    memory = VoSideMemory()
+    off = ControlProblem(
+        problem.state, problem.reference, intruder, problem.velocity_covariance, False
+    )
+    constraint_rows(off, guess, model, settings, True, side_memory=memory)
+    assert memory.side is None
+    # Noise-free, the memory's first choice is the rule's side (this head-on
+    # passes 5 m abeam: to the right); the rows differ only where a step's own
+    # lean is too small to trust and the remembered side stands in for it.
+    remembered = constraint_rows(problem, guess, model, settings, True, side_memory=memory)
+    assert memory.side is not None
+    assert np.sum(remembered.vo_normal * plain.vo_normal, axis=1).min() > 0.999
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"flip_ratio": 0.0}, "flip_ratio must be in \\(0, 1\\), got 0.0"),
+        ({"flip_ratio": 1.5}, "flip_ratio must be in \\(0, 1\\)"),
+        ({"flip_steps": 0}, "flip_steps must be >= 1, got 0"),
+        ({"flip_steps": 2.5}, "flip_steps must be an integer"),
+    ],
+)
+def test_bad_vo_side_settings(kwargs: dict[str, float], message: str) -> None:
+    with pytest.raises(MuasInputError, match=message):
+        VoSideSettings(**kwargs)  # type: ignore[arg-type]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gzip
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,9 @@ from muas.data import (
 )
 from muas.data.adsb import reject_jumps
 from muas.data.adsb_read import epoch_seconds, read_state_vectors
+from muas.data.geo import enu_to_geodetic
+from muas.data.windows import make_windows
+from muas.errors import MuasInputError
 
 SAMPLES = ["rega_zh", "rega_sg", "belevingsvlucht", "ajaccio", "alpi_italiane"]
 
@@ -43,17 +47,111 @@ def test_real_flights_become_valid_tables(adsb_dir: Path, name: str, tmp_path: P
 
 def test_drop_counts_on_real_flights(adsb_dir: Path) -> None:
     # Regression figures for these files; each count was inspected by hand.
-    _, zurich = import_state_vectors([adsb_dir / "rega_zh.json.gz"])
+    # Without bridging (the import of earlier versions), as then:
+    unbridged = AdsbImportSettings(bridge_gap_s=0.0)
+    _, zurich = import_state_vectors([adsb_dir / "rega_zh.json.gz"], unbridged)
     assert zurich.rows_read == 339
     assert dict(zurich.dropped) == {"stale position (repeated while moving)": 3}
     assert zurich.trajectories == 1
-    _, tour = import_state_vectors([adsb_dir / "belevingsvlucht.json.gz"])
+    _, tour = import_state_vectors([adsb_dir / "belevingsvlucht.json.gz"], unbridged)
     assert tour.rows_read == 16_005
     assert tour.dropped["impossible jump (speed beyond limits)"] == 179
     assert tour.dropped["stale position (repeated while moving)"] == 360
-    _, gallen = import_state_vectors([adsb_dir / "rega_sg.json.gz"])
+    _, gallen = import_state_vectors([adsb_dir / "rega_sg.json.gz"], unbridged)
     assert gallen.dropped["stale position (repeated while moving)"] == 126
     assert gallen.pieces_too_short == 19
+    assert (tour.trajectories, tour.gap_splits) == (90, 112)
+
+
+def test_bridging_keeps_real_flights_whole(adsb_dir: Path) -> None:
+    # The same feeds with the default 20 s bridge: the stale positions and missing
+    # reports are interpolated across, and far more history survives.
+    path = adsb_dir / "rega_sg.json.gz"
+    old, old_summary = import_state_vectors([path], AdsbImportSettings(bridge_gap_s=0.0))
+    new, summary = import_state_vectors([path])
+    assert summary.dropped == old_summary.dropped  # the same reports are distrusted
+    assert (old_summary.pieces_too_short, summary.pieces_too_short) == (19, 0)
+    assert summary.gap_splits == 1  # the one gap longer than 20 s (on the ground)
+    assert len(make_windows(old)) == 923
+    assert len(make_windows(new)) == 1_092
+    assert summary.interpolated_rows == int(new.frame["interpolated"].sum()) == 196
+    assert "interpolated" not in old.frame.columns
+    assert any("bridged 61 gaps" in line for line in summary.lines())
+
+
+def _turning_feed(seconds: int = 300) -> pd.DataFrame:
+    """A 1 Hz feed of an aircraft at 60 m/s in a standard-rate (3 °/s) left turn."""
+    t = np.arange(float(seconds))
+    omega, speed = np.radians(3.0), 60.0
+    radius = speed / omega
+    heading = omega * t  # track angle from north, counter-clockwise here (left turn)
+    east = -radius * (1 - np.cos(heading))
+    north = radius * np.sin(heading)
+    up = 1000.0 + 2.0 * t
+    origin = GeodeticOrigin(47.0, 8.0, 0.0)
+    geodetic = enu_to_geodetic(np.column_stack([east, north, up]), origin)
+    velocity_east, velocity_north = -speed * np.sin(heading), speed * np.cos(heading)
+    return pd.DataFrame(
+        {
+            "timestamp": 1.6e9 + t,
+            "icao24": "abc123",
+            "callsign": "TEST1",
+            "latitude": geodetic[:, 0],
+            "longitude": geodetic[:, 1],
+            "altitude": geodetic[:, 2] / 0.3048,
+            "groundspeed": speed / 0.514444,
+            "track": np.degrees(np.arctan2(velocity_east, velocity_north)) % 360,
+            "vertical_rate": 2.0 / 0.3048 * 60,
+        }
+    )
+
+
+_ORIGIN = AdsbImportSettings(origin=GeodeticOrigin(47.0, 8.0, 0.0))
+
+
+def test_a_short_gap_is_bridged_and_marked() -> None:
+    feed = _turning_feed()
+    truth, _ = import_state_vectors([feed], _ORIGIN)
+    gapped = feed.drop(index=range(100, 104))  # reports at 99 s and 104 s: a 5 s gap
+    table, summary = import_state_vectors([gapped], _ORIGIN)
+    assert table.n_trajectories == 1
+    rows = table.frame
+    np.testing.assert_array_equal(rows.loc[rows["interpolated"], "t"], [100, 101, 102, 103])
+    assert summary.bridged_gaps == 1
+    assert summary.interpolated_rows == 4
+    # On the arc (Hermite through the reported velocities), not on its chord.
+    error = np.linalg.norm(rows[["x", "y", "z"]].to_numpy() - truth.frame[["x", "y", "z"]], axis=1)
+    assert error.max() < 0.5
+    # The earlier rule splits a 5 s gap at 1 Hz.
+    old, _ = import_state_vectors([gapped], replace(_ORIGIN, bridge_gap_s=0.0))
+    assert old.n_trajectories == 2
+
+
+def test_a_long_gap_is_still_split() -> None:
+    feed = _turning_feed()
+    table, summary = import_state_vectors([feed.drop(index=range(100, 159))], _ORIGIN)
+    assert table.n_trajectories == 2  # 60 s between reports: longer than the 20 s bridge
+    assert summary.gap_splits == 1
+    assert not table.frame["interpolated"].any()
+
+
+def test_stale_positions_are_replaced_by_interpolation() -> None:
+    feed = _turning_feed()
+    truth, _ = import_state_vectors([feed], _ORIGIN)
+    stale = feed.copy()
+    stale.loc[200:207, ["latitude", "longitude"]] = stale.loc[199, ["latitude", "longitude"]].values
+    table, summary = import_state_vectors([stale], _ORIGIN)
+    assert summary.dropped["stale position (repeated while moving)"] == 8
+    assert table.n_trajectories == 1
+    rows = table.frame.set_index("t")
+    assert rows.loc[200.0:207.0, "interpolated"].all()
+    error = np.linalg.norm(rows[["x", "y", "z"]].to_numpy() - truth.frame[["x", "y", "z"]], axis=1)
+    assert error.max() < 2.0  # not frozen at the stale position (60 m/s: 480 m off by the end)
+
+
+def test_bridge_setting_is_checked() -> None:
+    with pytest.raises(MuasInputError, match="bridge_gap_s must be"):
+        AdsbImportSettings(bridge_gap_s=-1.0)
 
 
 def test_reported_velocity_agrees_with_positions(adsb_dir: Path) -> None:
@@ -130,10 +228,16 @@ def test_time_error_splits_the_track(adsb_dir: Path) -> None:
     raw = read_state_vectors(adsb_dir / "rega_zh.json.gz")
     shifted = raw.copy()
     shifted.loc[150:160, "timestamp"] += 3_600_000  # one hour late, in milliseconds
-    _, summary = import_state_vectors([shifted])
+    _, summary = import_state_vectors([shifted], AdsbImportSettings(bridge_gap_s=0.0))
     assert summary.gap_splits == 2
     assert summary.pieces_too_short == 1  # the 11 late samples
     assert summary.trajectories == 2
+    # Bridged, the 11 s hole they leave is interpolated across: the flight stays whole.
+    _, summary = import_state_vectors([shifted])
+    assert summary.gap_splits == 1
+    assert summary.pieces_too_short == 1
+    assert summary.trajectories == 1
+    assert summary.interpolated_rows == 11 + 3  # the hole, and the 3 stale positions
 
 
 def test_reject_jumps_confirms_a_real_discontinuity() -> None:

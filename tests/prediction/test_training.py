@@ -58,14 +58,16 @@ def test_one_step_rollout_feeds_predictions_back() -> None:
 def test_fusion_is_never_worse_than_the_lstm_on_validation(
     small_bundle: ModelBundle, small_dataset: TrajectoryTable
 ) -> None:
-    scores = small_bundle.fusion_scores
-    assert 10.0 in scores  # Table 1's Q is among the candidates
+    choice = small_bundle.fusion
+    assert choice is not None
+    assert "10.0" in choice.validation_ade  # Table 1's Q is among the candidates
     val = make_windows(small_dataset, ids=small_bundle.split.val)
     lstm = small_bundle.predictors["lstm"].forecast(val.history).mean
     fused = small_bundle.predictors["ekf-lstm"].forecast(val.history).mean
     ade = lambda f: float(np.linalg.norm(f - val.future, axis=-1).mean())  # noqa: E731
     assert ade(fused) <= ade(lstm) * 1.02
-    assert min(scores.values()) == pytest.approx(ade(fused), rel=1e-6)
+    chosen = "network-only" if choice.process_noise is None else str(choice.process_noise)
+    assert choice.validation_ade[chosen] == pytest.approx(ade(fused), rel=1e-6)
 
 
 def test_save_and_load_give_identical_forecasts(

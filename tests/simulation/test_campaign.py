@@ -16,8 +16,16 @@ import pandas as pd
 import pytest
 
 from muas.data import write_table
+from muas.errors import MuasInputError
 from muas.simulation import CampaignSettings, SimulationSettings, SuiteSettings, run_campaign
 from muas.simulation.campaign import CHECKPOINT, Task, make_tasks, run_local, run_task
+from muas.simulation.provenance import (
+    DEFAULT_INTRUDER_SEED_OFFSET,
+    FINGERPRINT_KEY,
+    check_intruders_unseen,
+    table_fingerprints,
+)
+from muas.simulation.suites import TrafficSuiteSettings
 from muas.simulation.wiring import with_tdc
 
 # Short encounters and fewer Monte Carlo trials keep these tests to seconds.
@@ -183,3 +191,165 @@ def test_different_methods_meet_the_same_measurement_noise(small_dataset) -> Non
     assert not np.array_equal(runs[0].own[until + 5 :], runs[1].own[until + 5 :])
     other = simulate(first.encounter, first.method, ctr, first.noise_sigma_m, first.seed + 1)
     assert not np.array_equal(other.own[1:until], runs[0].own[1:until])
+
+
+# -- the DAA suites, outputs and checks (SPEC §9) ----------------------------------------
+
+SHORT_TRAFFIC = TrafficSuiteSettings(
+    time_to_cpa_s=(8.0, 9.0), after_cpa_s=3.0, min_start_range_m=0.0
+)
+
+
+def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path) -> None:
+    settings = _settings(encounters=2, suite=SHORT_TRAFFIC, risk_ratios=True)
+    assert settings.suite_name == "encounter-model"
+    fingerprint = settings.fingerprint()
+    assert fingerprint["suite"]["name"] == "encounter-model"
+    assert fingerprint["well_clear"] == "suas"
+    assert fingerprint["risk_ratios"] is True
+    assert _settings(encounters=2, suite=SHORT_TRAFFIC, well_clear="do365").fingerprint() != (
+        _settings(encounters=2, suite=SHORT_TRAFFIC).fingerprint()
+    )
+    runs = run_campaign(settings, tmp_path / "c", None, jobs=1)
+    assert runs["error"].isna().all()
+    assert set(runs["kind"]) == {"fwse-1200exclude"}
+    for key in (
+        "geometry_miss_m",
+        "geometry_t_cpa_s",
+        "geometry_intruder_speed_mps",
+        "geometry_crossing_deg",
+        "geometry_altitude_layer",
+        "nmac",
+        "lowc_suas",
+        "lowc_do365",
+        "lowc_do365_noncoop",
+        "alert_lead_s",
+        "max_slack_m",
+        "slack_steps",
+        "min_separation_3d_m",
+        "assessment_p_total",
+    ):
+        assert key in runs.columns, key
+    # The continuous minimum is never above the sampled one.
+    assert (runs["min_separation_3d_m"] <= runs["min_distance_3d_m"] + 1e-9).all()
+    assert (runs["unmitigated_t_cpa_s"] == runs["geometry_t_cpa_s"]).all()
+    from muas.cli.simulation_commands import write_campaign_outputs
+
+    write_campaign_outputs(runs, tmp_path / "c", settings)
+    daa = pd.read_csv(tmp_path / "c" / "daa.csv")
+    assert daa["n"].tolist() == [2, 2]
+    assert (daa.loc[daa["method"] == "none", "risk_ratio_nmac"].dropna() == 1.0).all()
+    back = pd.read_parquet(tmp_path / "c" / "runs.parquet")
+    assert len(back["assessment_p_total"].iloc[0]) == len(runs["assessment_p_total"].iloc[0])
+    for name in ("daa.md", "daa_convergence.csv", "daa_convergence.png", "daa_reliability.csv"):
+        assert (tmp_path / "c" / name).is_file()
+
+
+def _muas(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "muas.cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--suite", "bogus"], "unknown suite 'bogus'"),
+        (["--encounter-model", "rotorcraft"], "the default suite does not use it"),
+        (["--suite", "nuisance", "--encounter-model", "no-such"], "unknown encounter model"),
+        (["--suite", "encounter-model", "--encounter-model", "BAD"], "bad.txt"),
+        (["--well-clear", "tight"], "unknown --well-clear 'tight'"),
+        (["--suite", "nuisance", "--data", "x.parquet"], "--data gives the default suite"),
+    ],
+)
+def test_campaign_refuses_bad_daa_options(tmp_path: Path, args: list[str], message: str) -> None:
+    bad = tmp_path / "bad.txt"
+    bad.write_text("# labels_initial\nnot a model\n")
+    args = [str(bad) if a == "BAD" else a for a in args]
+    out = tmp_path / "out"
+    result = _muas("campaign", "--encounters", "1", "--noise", "1", *args, "--out", str(out))
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert message in lines[0]
+    assert not out.exists()
+
+
+def _model_dir(path: Path, ids: list[str], fingerprints: dict[str, str] | None) -> Path:
+    path.mkdir()
+    data: dict[str, Any] = {"trajectories": len(ids)}
+    if fingerprints is not None:
+        data[FINGERPRINT_KEY] = fingerprints
+    config = {
+        "format_version": 1,
+        "step_s": 1.0,
+        "history": 10,
+        "horizon": 20,
+        "calibration": {},
+        "networks": {},
+        "data": data,
+    }
+    (path / "config.json").write_text(json.dumps(config))
+    (path / "split.json").write_text(json.dumps({"train": ids[:-1], "val": ids[-1:], "test": []}))
+    return path
+
+
+def test_intruders_seen_in_training_are_refused_by_content(small_dataset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from muas.data import TrajectoryTable
+
+    frame = small_dataset.frame
+    ids = sorted(frame["traj_id"].unique())
+    learned, unseen = ids[:3], ids[3:6]
+    # The same flights under other ids and moved by 1 km are still the same content.
+    copied = frame[frame["traj_id"].isin(learned[-1:] + unseen)].copy()
+    copied["traj_id"] = "copy-" + copied["traj_id"]
+    copied["x"] += 1000.0
+    intruders = TrajectoryTable.from_frame(copied)
+    stored = _model_dir(tmp_path / "m1", learned, table_fingerprints(small_dataset))
+    with pytest.raises(
+        MuasInputError, match=rf"1 intruder trajectory is the same flight.*{learned[-1]}"
+    ):
+        check_intruders_unseen(intruders, stored)
+    clean = TrajectoryTable.from_frame(frame[frame["traj_id"].isin(unseen)])
+    assert check_intruders_unseen(clean, stored) is True
+    ids_only = _model_dir(tmp_path / "m2", learned, None)
+    assert check_intruders_unseen(intruders, ids_only) is False  # cannot tell by content
+    with pytest.raises(MuasInputError, match="same flight"):
+        check_intruders_unseen(intruders, ids_only, training=small_dataset)
+    with pytest.raises(MuasInputError, match="not that model's training table"):
+        check_intruders_unseen(intruders, ids_only, training=clean)
+    # The command line refuses before writing anything.
+    data = write_table(intruders, tmp_path / "intruders.parquet")
+    out = tmp_path / "out"
+    result = _muas(
+        "campaign",
+        "--encounters",
+        "1",
+        "--noise",
+        "1",
+        "--methods",
+        "none:ctr",
+        "--data",
+        str(data),
+        "--model-dir",
+        str(stored),
+        "--out",
+        str(out),
+    )
+    assert result.returncode == 2, result.stderr
+    assert "same flight as a train/val trajectory" in result.stderr
+    assert not out.exists()
+
+
+def test_the_default_intruders_are_not_a_default_training_set() -> None:
+    assert DEFAULT_INTRUDER_SEED_OFFSET != 0
+    import inspect
+
+    from muas.cli import simulation_commands
+
+    source = inspect.getsource(simulation_commands._intruder_dataset)
+    assert "seed + DEFAULT_INTRUDER_SEED_OFFSET" in source

@@ -90,6 +90,22 @@ def test_vo_mpc_resolves_a_head_on_at_zero_noise_and_no_avoidance_does_not() -> 
     unresolved = simulate(encounter, parse_method("none"), CTR, 0.0, 0)
     assert not unresolved.metrics["success"]
     assert unresolved.metrics["min_distance_3d_m"] < 3.0
+    # SPEC §9 events of the same runs: the unmitigated 2 m miss is a collision and an NMAC.
+    assert unresolved.metrics["collision"]
+    assert unresolved.metrics["nmac"]
+    assert unresolved.metrics["lowc_suas"]
+    assert unresolved.metrics["min_separation_3d_m"] <= unresolved.metrics["min_distance_3d_m"]
+    assert unresolved.metrics["max_slack_m"] == 0.0  # no controller, no slack
+    # The slack the solver accepted is recorded per step, and summarised.
+    slack = resolved.distance_violation_m
+    assert slack is not None
+    assert slack.shape == resolved.t.shape
+    assert np.isnan(slack[np.array(resolved.mode) == "nominal"]).all()
+    assert resolved.metrics["max_slack_m"] == pytest.approx(float(np.nanmax(slack)))
+    assert resolved.metrics["alert_lead_s"] == pytest.approx(
+        encounter.unmitigated_cpa_s - resolved.metrics["alert_time_s"]
+    )
+    assert encounter.unmitigated_cpa_s == encounter.unmitigated_miss()[0]
 
 
 def test_same_seed_same_run_and_methods_share_the_noise() -> None:

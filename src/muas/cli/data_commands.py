@@ -93,7 +93,16 @@ def info(data: tuple[Path, ...], as_json: bool) -> None:
     default=_IMPORT.max_gap_steps,
     show_default=True,
     type=int,
-    help="Split a track where more than this many steps are missing.",
+    help="Never split a track where this many steps or fewer are missing.",
+)
+@click.option(
+    "--bridge-gap",
+    "bridge_gap_s",
+    default=_IMPORT.bridge_gap_s,
+    show_default=True,
+    type=float,
+    help="Interpolate across gaps up to this long, s (rows marked 'interpolated'); "
+    "0: split at every gap longer than --max-gap-steps.",
 )
 @click.option(
     "--min-duration",
@@ -125,6 +134,7 @@ def import_adsb(
     out: Path,
     dt_s: float,
     max_gap_steps: int,
+    bridge_gap_s: float,
     min_duration_s: float,
     max_speed_mps: float,
     altitude: str,
@@ -137,7 +147,8 @@ def import_adsb(
     folders of them, with the columns timestamp, icao24, latitude, longitude,
     altitude [ft] and optionally callsign, groundspeed [kt], track [deg],
     vertical_rate [ft/min], geoaltitude [ft], onground. Bad rows are dropped
-    and counted; impossible jumps are rejected; tracks are split at gaps and
+    and counted; impossible jumps are rejected; gaps up to --bridge-gap s are
+    bridged (rows marked interpolated), longer ones split; tracks are
     resampled to --dt. A summary goes to stdout.
 
     \b
@@ -149,6 +160,7 @@ def import_adsb(
     settings = AdsbImportSettings(
         dt_s=dt_s,
         max_gap_steps=max_gap_steps,
+        bridge_gap_s=bridge_gap_s,
         min_duration_s=min_duration_s,
         max_speed_mps=max_speed_mps,
         altitude=altitude,  # type: ignore[arg-type]

@@ -12,6 +12,7 @@ from pathlib import Path
 import click
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from muas.cli.progress import progress_bar
 from muas.data import read_table, write_table
@@ -37,10 +38,19 @@ from muas.simulation import (
 )
 from muas.simulation import simulate as simulate_run
 from muas.simulation.campaign import CHECKPOINT, MARKER, prepare_folder
+from muas.simulation.daa import (
+    daa_markdown,
+    daa_table,
+    risk_ratio_convergence,
+    risk_reliability,
+)
 from muas.simulation.encounters import Encounter
 from muas.simulation.methods import in_loop_predictor
+from muas.simulation.metrics import WELL_CLEAR_NAMES
+from muas.simulation.provenance import DEFAULT_INTRUDER_SEED_OFFSET, check_intruders_unseen
 from muas.simulation.run import record_table
 from muas.simulation.scenario_file import Scenario
+from muas.simulation.suites import check_suite_name, traffic_suite
 from muas.simulation.table3 import TABLE3_COLUMNS
 from muas.simulation.wiring import with_tdc
 
@@ -148,8 +158,44 @@ def _floats(text: str, what: str) -> tuple[float, ...]:
         raise MuasInputError(f"{what} must be comma-separated numbers, got {text!r}") from error
 
 
-def write_campaign_outputs(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
-    """table3.csv, table3.md and runs.parquet, each written atomically."""
+def convergence_figure(convergence: pd.DataFrame) -> Figure:
+    """Each risk ratio against the number of encounters, with its 95 % interval."""
+    figure = Figure(figsize=(7.0, 3.6))
+    events = [e for e in ("nmac", "lowc") if (convergence["event"] == e).any()] or ["nmac"]
+    for k, event in enumerate(events):
+        axes = figure.add_subplot(1, len(events), k + 1)
+        part = convergence[convergence["event"] == event]
+        for (noise, method), line in part.groupby(["noise", "method"], sort=False):
+            finite = line[np.isfinite(line["ratio"])]
+            label = f"{method} σ={noise:g}"
+            axes.plot(finite["encounters"], finite["ratio"], marker=".", label=label)
+            upper = np.minimum(finite["hi"].to_numpy(dtype=float), 10.0)
+            axes.fill_between(finite["encounters"], finite["lo"], upper, alpha=0.2)
+        axes.axhline(1.0, color="grey", linewidth=0.8)
+        axes.set_xlabel("encounters")
+        axes.set_ylabel(f"risk ratio ({'NMAC' if event == 'nmac' else 'LoWC'})")
+        axes.set_ylim(bottom=0.0)
+        if len(part):
+            axes.legend(fontsize=7)
+    figure.tight_layout()
+    return figure
+
+
+def write_campaign_outputs(
+    runs: pd.DataFrame,
+    out: Path,
+    settings: CampaignSettings | None = None,
+    notes: tuple[str, ...] = (),
+) -> pd.DataFrame:
+    """table3.csv, table3.md, runs.parquet and the DAA files (daa.csv, daa.md,
+    daa_reliability.csv, daa_convergence.csv and .png), each written atomically.
+
+    The DAA tables are computed first, so that a campaign whose risk ratios cannot be
+    computed writes nothing but its checkpoint."""
+    settings = settings or CampaignSettings()
+    daa = daa_table(runs, settings.well_clear, require_none=settings.risk_ratios)
+    scores, reliability = risk_reliability(runs, settings.simulation.monitor.tdc.separation_m)
+    convergence = risk_ratio_convergence(runs, settings.well_clear)
     table = table3(runs)
     paired = paired_counts(runs)
     with atomic_path(out / "table3.csv") as tmp:
@@ -159,6 +205,19 @@ def write_campaign_outputs(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
         tmp.write_text(table3_markdown(table, paired), encoding="utf-8")
     with atomic_path(out / "runs.parquet") as tmp:
         runs.to_parquet(tmp, index=False)
+    with atomic_path(out / "daa.csv") as tmp:
+        daa.to_csv(tmp, index=False)
+    if len(reliability):
+        reliability = reliability.merge(scores, on="noise", suffixes=("", "_all"))
+    with atomic_path(out / "daa_reliability.csv") as tmp:
+        reliability.to_csv(tmp, index=False)
+    with atomic_path(out / "daa_convergence.csv") as tmp:
+        convergence.to_csv(tmp, index=False)
+    save_figure(convergence_figure(convergence), out / "daa_convergence.png")
+    with atomic_path(out / "daa.md") as tmp:
+        tmp.write_text(
+            daa_markdown(daa, scores, reliability, settings.suite_name, notes), encoding="utf-8"
+        )
     return table
 
 
@@ -199,6 +258,37 @@ def write_campaign_outputs(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
     show_default=True,
     help="TDC Monte Carlo trials.",
 )
+@click.option(
+    "--suite",
+    default="default",
+    show_default=True,
+    help="Encounters: default (Table 3's), encounter-model or nuisance (SPEC §9).",
+)
+@click.option(
+    "--encounter-model",
+    default=None,
+    help="Intruder model of the encounter-model and nuisance suites: a shipped name or a "
+    "file (default fwse-1200exclude).",
+)
+@click.option(
+    "--well-clear",
+    default="suas",
+    show_default=True,
+    help=f"Loss-of-well-clear definition of daa.csv: {', '.join(WELL_CLEAR_NAMES)}.",
+)
+@click.option(
+    "--risk-ratios/--no-risk-ratios",
+    default=None,
+    help="Fly none and report risk ratios against it (default: on for the encounter-model "
+    "and nuisance suites, off for the default suite).",
+)
+@click.option(
+    "--training-data",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="The table --model-dir was trained on: intruders from --data are checked against "
+    "its train/val trajectories by content.",
+)
 @click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def campaign(
     encounters: int,
@@ -213,23 +303,56 @@ def campaign(
     model_dir: Path | None,
     solver: str,
     trials: int,
+    suite: str,
+    encounter_model: str | None,
+    well_clear: str,
+    risk_ratios: bool | None,
+    training_data: Path | None,
     fresh: bool,
 ) -> None:
-    """Run many randomised encounters per (noise, method) cell: Table 3.
+    """Run many randomised encounters per (noise, method) cell: Table 3 and the DAA table.
 
     Runs are checkpointed as they finish; the same command on the same OUT
-    resumes without redoing finished runs. Writes table3.csv, table3.md and
-    runs.parquet (one row per run, with its geometry and metrics).
+    resumes without redoing finished runs. Writes table3.csv, table3.md,
+    runs.parquet (one row per run, with its geometry and metrics), daa.csv,
+    daa.md, daa_reliability.csv and daa_convergence.csv / .png (SPEC §9).
 
     \b
     Example:
       muas campaign --encounters 200 --noise 0.5,1,2 --methods mpc,vo-mpc,vo-mpc-alert \\
           --out table3/ --jobs 2
+      muas campaign --suite encounter-model --encounters 100 --noise 2 \\
+          --methods none,mpc,vo-mpc-alert --out daa/
     """
     check_output_directory(out, MARKER)
     if jobs is not None and jobs < 1:
         raise MuasInputError(f"--jobs must be >= 1, got {jobs}")
+    suite_name = check_suite_name(suite.strip())
+    if well_clear not in WELL_CLEAR_NAMES:
+        raise MuasInputError(
+            f"unknown --well-clear {well_clear!r} (choose from {', '.join(WELL_CLEAR_NAMES)})"
+        )
+    if suite_name == "default":
+        if encounter_model is not None:
+            raise MuasInputError(
+                "--encounter-model is for --suite encounter-model or nuisance; "
+                "the default suite does not use it"
+            )
+        suite_settings = _CAMPAIGN.suite
+    else:
+        if data is not None:
+            raise MuasInputError(
+                f"--data gives the default suite's intruders; --suite {suite_name} draws them "
+                "from --encounter-model"
+            )
+        suite_settings = traffic_suite(suite_name, encounter_model)
+    asked = suite_name != "default" if risk_ratios is None else risk_ratios
     method_list = tuple(m.strip() for m in methods.split(",") if m.strip())
+    notes: list[str] = []
+    if asked and method_list and not any(parse_method(m).base == "none" for m in method_list):
+        method_list = ("none", *method_list)
+        notes.append("`none` was added to the methods: risk ratios are over its runs")
+        click.echo("added none to the methods: risk ratios need its runs")
     simulation = with_tdc(SimulationSettings(), trials=trials)
     settings = CampaignSettings(
         encounters=encounters,
@@ -239,13 +362,31 @@ def campaign(
         solver=solver,
         model_dir=None if model_dir is None else str(model_dir.resolve()),
         simulation=simulation,
+        suite=suite_settings,
+        well_clear=well_clear,
+        risk_ratios=asked,
     )
     if model_dir is not None:
         load_bundle(model_dir)  # a bad --model-dir fails now, with its message
+    if training_data is not None and model_dir is None:
+        raise MuasInputError("--training-data is checked against --model-dir; give both")
+    dataset = None
+    if suite_name == "default":
+        dataset = _intruder_dataset(data, out, seed, write=False, use_cache=not fresh)
+        if model_dir is not None:
+            training = None if training_data is None else read_table(training_data)
+            checked = check_intruders_unseen(dataset, model_dir, training)
+            if not checked:
+                log.warning(
+                    "%s stores trajectory ids only: the intruders could not be checked by "
+                    "content against its training data (give --training-data)",
+                    model_dir,
+                )
     if fresh and (out / MARKER).exists():
         shutil.rmtree(out)
     prepare_folder(settings, out)
-    dataset = _intruder_dataset(data, out, seed)
+    if suite_name == "default" and data is None:
+        _intruder_dataset(data, out, seed, write=True, table=dataset)
     workers = jobs or max(1, len(os.sched_getaffinity(0)))
     total = encounters * len(settings.noise_levels) * len(method_list)
     with progress_bar("campaign", total) as advance:
@@ -256,7 +397,7 @@ def campaign(
             seen[0] = done
 
         runs = run_campaign(settings, out, dataset, executor, workers, address, progress)  # type: ignore[arg-type]
-    table = write_campaign_outputs(runs, out)
+    table = write_campaign_outputs(runs, out, settings, tuple(notes))
     failed = int(runs["error"].notna().sum())
     for row in table.itertuples(index=False):
         click.echo(
@@ -268,21 +409,35 @@ def campaign(
         )
     if failed:
         click.echo(f"{failed} run(s) failed with an error; see the error column of runs.parquet")
-    click.echo(f"wrote {out / 'table3.md'}")
+    click.echo(f"wrote {out / 'table3.md'} and {out / 'daa.md'}")
 
 
-def _intruder_dataset(data: Path | None, out: Path, seed: int) -> TrajectoryTable:
+def _intruder_dataset(
+    data: Path | None,
+    out: Path,
+    seed: int,
+    write: bool = True,
+    table: TrajectoryTable | None = None,
+    use_cache: bool = True,
+) -> TrajectoryTable:
+    """The default suite's intruder trajectories: ``--data``, else a small JSBSim set
+    generated with ``seed + DEFAULT_INTRUDER_SEED_OFFSET`` (never the trajectories of
+    ``muas generate --seed SEED``), cached in OUT/intruders.parquet when ``write``."""
     if data is not None:
         return read_table(data)
     cached = out / "intruders.parquet"
-    if cached.exists():
+    if use_cache and cached.exists():
         return read_table(cached)
-    from muas.data.generate import GenerationSettings, generate_dataset
+    if table is None:
+        from muas.data.generate import GenerationSettings, generate_dataset
 
-    log.info("generating intruder trajectories (4 per class) into %s", cached)
-    out.mkdir(parents=True, exist_ok=True)
-    table, _ = generate_dataset(GenerationSettings(per_class=4, seed=seed))
-    write_table(table, cached)
+        log.info("generating intruder trajectories (4 per class)")
+        table, _ = generate_dataset(
+            GenerationSettings(per_class=4, seed=seed + DEFAULT_INTRUDER_SEED_OFFSET)
+        )
+    if write:
+        out.mkdir(parents=True, exist_ok=True)
+        write_table(table, cached)
     return table
 
 

@@ -15,6 +15,7 @@ from muas.control.base import (
     Controller,
     ControlProblem,
     ControlResult,
+    IntruderForecast,
     PlanningController,
     SolverFailure,
     escape_control,
@@ -22,21 +23,22 @@ from muas.control.base import (
 )
 from muas.control.kinematics import KinematicIntruder
 from muas.control.model import DEFAULT, PAPER, PRESETS, UavModel, step_state, uav_preset
+from muas.control.risk_mpc import RiskMpcController, RiskMpcSettings
 from muas.errors import MuasInputError
 
-METHODS = ("mpc", "vo-mpc")
+METHODS = ("mpc", "vo-mpc", "risk-mpc")
 SOLVERS = ("osqp", "ipopt")
 
 
-def make_controller(
+def make_planning_controller(
     method: str,
     solver: str = "osqp",
     model: UavModel = DEFAULT,
     settings: AvoidanceSettings | None = None,
 ) -> PlanningController:
-    """``mpc`` or ``vo-mpc`` with ``osqp`` (default, fast) or ``ipopt`` (the paper's reference)."""
-    if method not in METHODS:
-        raise MuasInputError(f"unknown controller {method!r} (choose from {', '.join(METHODS)})")
+    """``mpc`` or ``vo-mpc`` as one receding-horizon QP (OSQP) or NLP (IPOPT)."""
+    if method not in ("mpc", "vo-mpc"):
+        raise MuasInputError(f"unknown planning controller {method!r} (mpc, vo-mpc)")
     vo = method == "vo-mpc"
     if solver == "osqp":
         from muas.control.qp import OsqpController
@@ -50,6 +52,24 @@ def make_controller(
     raise MuasInputError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
 
 
+def make_controller(
+    method: str,
+    solver: str = "osqp",
+    model: UavModel = DEFAULT,
+    settings: AvoidanceSettings | None = None,
+) -> PlanningController | RiskMpcController:
+    """``mpc``, ``vo-mpc`` or ``risk-mpc`` with ``osqp`` (default, fast) or ``ipopt`` (the
+    paper's reference). ``risk-mpc`` (:mod:`muas.control.risk_mpc`) plans over the
+    predictor's horizon from the problem's forecast and tracks that plan with VO-MPC."""
+    if method not in METHODS:
+        raise MuasInputError(f"unknown controller {method!r} (choose from {', '.join(METHODS)})")
+    if solver not in SOLVERS:
+        raise MuasInputError(f"unknown solver {solver!r} (choose from {', '.join(SOLVERS)})")
+    if method == "risk-mpc":
+        return RiskMpcController(model, solver, settings)
+    return make_planning_controller(method, solver, model, settings)
+
+
 __all__ = [
     "DEFAULT",
     "METHODS",
@@ -60,12 +80,16 @@ __all__ = [
     "ControlProblem",
     "ControlResult",
     "Controller",
+    "IntruderForecast",
     "KinematicIntruder",
     "PlanningController",
+    "RiskMpcController",
+    "RiskMpcSettings",
     "SolverFailure",
     "UavModel",
     "escape_control",
     "make_controller",
+    "make_planning_controller",
     "rollout",
     "step_state",
     "uav_preset",

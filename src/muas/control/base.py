@@ -77,6 +77,41 @@ class AvoidanceSettings:
 
 
 @dataclass(frozen=True)
+class IntruderForecast:
+    """The in-loop predictor's latest forecast of the intruder, for planners that look
+    past the controller's own horizon (``risk-mpc``). Controllers that do not plan
+    that far ignore it."""
+
+    age_s: float
+    """How long ago the forecast was made, s (0 at an assessment step)."""
+    step_s: float
+    """The predictor's step, s."""
+    positions: FloatArray
+    """(H+1, 3) the intruder's forecast positions at k·step_s after it was made, m."""
+    spread_m: FloatArray
+    """(H+1,) per-axis standard deviation of those positions (the forecast's RMSE(t)), m."""
+    reference: FloatArray
+    """(H+1, 6) the UAV's nominal states at k·step_s from *now*, m and m/s."""
+
+    def check(self) -> None:
+        """Refuse inconsistent shapes or non-finite values, naming the field."""
+        h = np.asarray(self.positions).shape[0]
+        shapes = {"positions": (h, 3), "spread_m": (h,), "reference": (h, STATE_SIZE)}
+        for name, shape in shapes.items():
+            value = np.asarray(getattr(self, name))
+            if value.shape != shape or h < 2:
+                raise MuasInputError(
+                    f"intruder forecast {name} must have shape {shape}, got {value.shape}"
+                )
+            if not np.all(np.isfinite(value)):
+                raise MuasInputError(f"intruder forecast {name} has NaN or infinite values")
+        if not (self.step_s > 0 and self.age_s >= 0):
+            raise MuasInputError(
+                f"intruder forecast needs step > 0 and age >= 0, got {self.step_s}, {self.age_s}"
+            )
+
+
+@dataclass(frozen=True)
 class ControlProblem:
     """One control step. N is the controller's horizon.
 
@@ -94,12 +129,26 @@ class ControlProblem:
     """(3, 3) W: covariance of the relative velocity estimate, m²/s² (Lemma 1)."""
     vo_active: bool = False
     """Whether the velocity-obstacle constraint applies this step (VO-MPC only)."""
+    separation_margin_m: FloatArray | None = None
+    """(N,) extra separation at steps 1..N on top of d_min, metres: the tightening of a
+    chance constraint on the distance (None: none)."""
+    separation_normals: FloatArray | None = None
+    """(N, 3) unit normals of the linearised separation rows at steps 1..N, chosen by the
+    caller (which side of the intruder to pass); None: from the guess, as usual."""
+    forecast: IntruderForecast | None = None
+    """The predictor's latest forecast (used by ``risk-mpc``; others ignore it)."""
 
     def check(self, horizon: int) -> None:
         """Refuse arrays of the wrong shape or with NaNs, naming the field."""
         shapes = {"state": (STATE_SIZE,), "reference": (horizon + 1, STATE_SIZE)}
         if self.intruder_positions is not None:
             shapes["intruder_positions"] = (horizon + 1, 3)
+        if self.separation_margin_m is not None:
+            shapes["separation_margin_m"] = (horizon,)
+        if self.separation_normals is not None:
+            shapes["separation_normals"] = (horizon, 3)
+        if self.forecast is not None:
+            self.forecast.check()
         shapes["velocity_covariance"] = (3, 3)
         for name, shape in shapes.items():
             value = np.asarray(getattr(self, name))

@@ -15,6 +15,11 @@ When v is (nearly) along r — a head-on geometry with no lean — ŵ is the
 horizontal right of r̂ (rules of the air: give way to the right). The rows
 are refreshed at every horizon step k from the guess's r_k and v_k, and only
 where the aircraft approach (vᵀr > 0): diverging steps carry no VO row.
+
+Chosen afresh at every step, the side follows measurement noise wherever the
+lean is small (near head-on); :class:`muas.control.linearise.VoSideMemory`
+keeps one side per conflict (hysteresis) and hands :func:`vo_rows` the sides
+to use.
 """
 
 from __future__ import annotations
@@ -26,7 +31,6 @@ from scipy.special import erfinv
 from muas.types import FloatArray
 
 BoolArray = NDArray[np.bool_]
-
 
 
 def _unit(vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -65,8 +69,36 @@ def distance_rows(
     return result
 
 
+def lean_directions(
+    relative_position: FloatArray, relative_velocity: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The side each step's relative velocity leans to: unit ŵ (K, 3) ⟂ r̂, and the lateral
+    relative velocity (K, 3), m/s (the component of v perpendicular to r).
+
+    Leaning less than 1 mm/s off the axis there is no preferred side: ŵ is
+    the horizontal right of r̂ (give way to the right).
+    """
+    axis, _ = _unit(relative_position)
+    along = np.sum(relative_velocity * axis, axis=-1)
+    lateral = relative_velocity - along[..., None] * axis
+    lean, lean_norm = _unit(lateral)
+    lean = np.where((lean_norm > 1e-3)[..., None], lean, right_of(axis))
+    return lean, lateral
+
+
+def project_side(side: FloatArray, relative_position: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """A remembered side (3,) moved into each step's plane ⟂ r (K, 3): unit (K, 3) and its
+    length before normalising (K,) (near 0 where the side lies along r)."""
+    axis, _ = _unit(relative_position)
+    in_plane = side - np.sum(side * axis, axis=-1)[..., None] * axis
+    return _unit(in_plane)
+
+
 def vo_rows(
-    relative_position: FloatArray, relative_velocity: FloatArray, radius_m: float
+    relative_position: FloatArray,
+    relative_velocity: FloatArray,
+    radius_m: float,
+    lean: FloatArray | None = None,
 ) -> tuple[FloatArray, BoolArray]:
     """Velocity-obstacle half-spaces nᵀ(v_A − v_B) ≥ 0 per horizon step.
 
@@ -74,6 +106,9 @@ def vo_rows(
         relative_position: (K, 3) p_B − p_A, metres.
         relative_velocity: (K, 3) v_A − v_B, m/s.
         radius_m: combined radius r_A + r_B.
+        lean: (K, 3) unit sides ŵ ⟂ r̂ to pass on (from a
+            :class:`muas.control.linearise.VoSideMemory`); ``None``: the side the
+            relative velocity leans to at each step (:func:`lean_directions`).
 
     Returns:
         normals (K, 3) unit, and ``active`` (K,): the aircraft approach.
@@ -81,10 +116,8 @@ def vo_rows(
     """
     axis, distance = _unit(relative_position)
     along = np.sum(relative_velocity * axis, axis=-1)
-    lateral = relative_velocity - along[..., None] * axis
-    lean, lean_norm = _unit(lateral)
-    # Leaning less than 1 mm/s off the axis: no preferred side, give way to the right.
-    lean = np.where((lean_norm > 1e-3)[..., None], lean, right_of(axis))
+    if lean is None:
+        lean, _ = lean_directions(relative_position, relative_velocity)
     sin_a = np.clip(radius_m / np.maximum(distance, 1e-9), 0.0, 1.0)
     cos_a = np.sqrt(1.0 - sin_a**2)
     normals = cos_a[..., None] * lean - sin_a[..., None] * axis
@@ -120,8 +153,10 @@ def outside_cone(
 
 __all__ = [
     "distance_rows",
+    "lean_directions",
     "lemma1_margin",
     "outside_cone",
+    "project_side",
     "right_of",
     "vo_rows",
 ]

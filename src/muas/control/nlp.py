@@ -36,6 +36,7 @@ from muas.control.base import (
 )
 from muas.control.linearise import constraint_rows, localise
 from muas.control.model import UavModel, transition
+from muas.control.separation import chosen_separation
 from muas.types import FloatArray
 
 _INF = 1e20
@@ -139,6 +140,7 @@ class IpoptController(PlanningController):
         local, guess, origin = localise(problem, guess_states)
         state, reference = local.state, local.reference
         rows = constraint_rows(local, guess, self._model, self.settings, self.vo)
+        rows, rhs = chosen_separation(rows, local, problem, self.settings)
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
         lbx, ubx = self._lbx.copy(), self._ubx.copy()
         # Bounds the current velocity already violates become reachable ones (as in the QP).
@@ -153,7 +155,7 @@ class IpoptController(PlanningController):
         ubg[speed_rows] = np.maximum(ubg[speed_rows], np.maximum(speed - reach * a_h, 0) ** 2)
         if m.min_speed_mps > 0:
             lbg[speed_rows] = np.minimum(lbg[speed_rows], (speed + reach * a_h) ** 2)
-        lbg[8 * n : 9 * n] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
+        lbg[8 * n : 9 * n] = np.where(rows.distance_active, rhs, -_INF)
         lbg[9 * n :] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
         params = np.concatenate(
             [state, reference[1:].ravel(), rows.distance_normal.ravel(), rows.vo_normal.ravel()]

@@ -33,6 +33,7 @@ from muas.control.base import (
 )
 from muas.control.linearise import constraint_rows, localise
 from muas.control.model import OCTAGON_FACE, UavModel, transition
+from muas.control.separation import chosen_separation
 from muas.types import FloatArray
 
 _INF = 1e30
@@ -233,6 +234,7 @@ class OsqpController(PlanningController):
         local, guess, origin = localise(problem, guess_states)
         state, reference = local.state, local.reference
         rows = constraint_rows(local, guess, self._model, self.settings, self.vo)
+        rows, rhs = chosen_separation(rows, local, problem, self.settings)
 
         q = self._q_base.copy()
         q[3 * n : 9 * n] = -2 * (reference[1:] * self._state_weights).ravel()
@@ -250,7 +252,7 @@ class OsqpController(PlanningController):
         lower[self._vel_rows] = np.minimum(lower[self._vel_rows], current + self._vel_reach)
         along = rows.speed_direction[:, :2] @ state[3:5]
         lower[self._speed_index] = np.minimum(lower[self._speed_index], along + self._speed_reach)
-        lower[self._dist_index] = np.where(rows.distance_active, rows.distance_rhs, -_INF)
+        lower[self._dist_index] = np.where(rows.distance_active, rhs, -_INF)
         lower[self._vo_index] = np.where(rows.vo_active, rows.vo_rhs, -_INF)
         warm = np.zeros(self._n_var)
         warm[: 3 * n] = guess_controls.ravel()

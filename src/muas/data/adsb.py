@@ -15,13 +15,23 @@ frame. What it does, in order, counting every row it drops:
    the samples after a jump agree with each other for ``jump_confirm_samples``
    samples, the jump is taken as real (a time or position discontinuity) and
    the track is split there instead;
-5. splits each aircraft's track at gaps of more than ``max_gap_steps``
-   missing steps, and drops pieces shorter than ``min_duration_s``. A step is
-   ``dt_s`` or the aircraft's own median reporting interval, whichever is
-   longer, so that a 5 s feed imported at 1 s is not split at every sample;
+5. bridges gaps (missing reports, and the stale positions dropped in 2) up
+   to ``bridge_gap_s`` long and splits each aircraft's track at longer ones,
+   then drops pieces shorter than ``min_duration_s``. A track is never split
+   at a gap of ``max_gap_steps`` missing steps or fewer; a step is ``dt_s``
+   or the aircraft's own median reporting interval, whichever is longer, so
+   that a 5 s feed imported at 1 s is not split at every sample;
 6. resamples each piece to multiples of ``dt_s``. Velocities come from the
    reported ground speed, track and vertical rate where present, else from
-   positions.
+   positions. With bridging on (``bridge_gap_s > 0``), the rows inside a gap
+   (more than 1.5 reporting intervals between the reports around them) are
+   marked ``interpolated = True`` and follow the cubic Hermite curve through
+   the reports at both ends with their reported velocities (a straight line
+   where a velocity is missing or disagrees with the positions, see
+   :data:`BRIDGE_SPEED_TOLERANCE`): a turning aircraft stays on its arc.
+   ``bridge_gap_s = 0`` is the import of earlier versions, unchanged (gaps
+   interpolated linearly up to ``max_gap_steps``, no ``interpolated``
+   column).
 
 Barometric altitude is used as height by default (it is what every ADS-B
 message carries); ``altitude="geometric"`` takes ``geoaltitude``.
@@ -47,7 +57,7 @@ from muas.data.adsb_read import (
     state_vector_frame,
 )
 from muas.data.geo import GeodeticOrigin, geodetic_to_enu
-from muas.data.resample import time_grid
+from muas.data.resample import hermite_bridge, time_grid
 from muas.data.table import TrajectoryTable
 from muas.data.units import FOOT_M, FOOT_PER_MINUTE_MPS, KNOT_MPS
 from muas.data.windows import DEFAULT_WINDOW
@@ -57,6 +67,16 @@ MIN_ALTITUDE_FT = -2_000.0
 MAX_ALTITUDE_FT = 60_000.0
 STALE_SPEED_KT = 5.0
 """Above this ground speed an unchanged position is a stale one."""
+GAP_INTERVALS = 1.5
+"""Reports further apart than this many reporting intervals have a gap between them
+(at least one report missing): the rows there are marked ``interpolated``."""
+BRIDGE_SPEED_TOLERANCE = (0.25, 5.0)
+"""(fraction of the reported speed, m/s): a gap whose mean velocity (chord over time)
+differs from the mean of the reported end velocities by more than this is bridged
+with a straight line, not a curve. A real turn of up to 90° across the gap stays
+within 0.19 of the speed; more means the positions and velocities disagree (a
+position time-stamped late, as OpenSky's feed has), and a curve forced through
+both would overshoot."""
 
 
 @dataclass(frozen=True)
@@ -66,7 +86,14 @@ class AdsbImportSettings:
     dt_s: float = DEFAULT_WINDOW.step_s
     """Output step in seconds; the predictors' default step suits them."""
     max_gap_steps: int = 3
-    """A track is split where more than this many steps of ``dt_s`` are missing."""
+    """A track is never split where this many steps (of ``dt_s``, or of the aircraft's
+    reporting interval where longer) or fewer are missing."""
+    bridge_gap_s: float = 20.0
+    """Gaps between reports up to this long, s, are bridged (interpolated rows, marked in
+    the ``interpolated`` column) rather than split. 20 s: at 1 Hz the shipped samples'
+    gaps are 2–15 s (stale reports, dropped messages), and across 20 s of a standard-rate
+    turn the Hermite bridge stays within 4 m of the arc, below ADS-B's own position
+    error. 0: no bridging, the import of earlier versions."""
     min_duration_s: float = DEFAULT_WINDOW.span_s
     """Pieces shorter than this are dropped (30 s: one default window, history and horizon)."""
     max_speed_mps: float = 400.0
@@ -89,6 +116,10 @@ class AdsbImportSettings:
             raise MuasInputError(f"--dt must be a positive number of seconds, got {self.dt_s}")
         if self.max_gap_steps < 0:
             raise MuasInputError(f"max_gap_steps must be >= 0, got {self.max_gap_steps}")
+        if not (math.isfinite(self.bridge_gap_s) and self.bridge_gap_s >= 0):
+            raise MuasInputError(
+                f"bridge_gap_s must be a number of seconds >= 0, got {self.bridge_gap_s}"
+            )
         if self.min_duration_s < self.dt_s:
             raise MuasInputError(
                 f"min_duration_s ({self.min_duration_s}) must be at least one step ({self.dt_s})"
@@ -112,6 +143,10 @@ class AdsbImportSummary:
     aircraft: int = 0
     jump_splits: int = 0
     gap_splits: int = 0
+    bridged_gaps: int = 0
+    """Gaps interpolated across (and marked) instead of split."""
+    interpolated_rows: int = 0
+    """Written rows inside bridged gaps (``interpolated`` is true)."""
     pieces_too_short: int = 0
     trajectories: int = 0
     rows_written: int = 0
@@ -125,6 +160,8 @@ class AdsbImportSummary:
             "aircraft": self.aircraft,
             "jump_splits": self.jump_splits,
             "gap_splits": self.gap_splits,
+            "bridged_gaps": self.bridged_gaps,
+            "interpolated_rows": self.interpolated_rows,
             "pieces_too_short": self.pieces_too_short,
             "trajectories": self.trajectories,
             "rows_written": self.rows_written,
@@ -139,6 +176,11 @@ class AdsbImportSummary:
         ]
         for reason, count in sorted(self.dropped.items()):
             out.append(f"dropped {count} rows: {reason}")
+        if self.bridged_gaps:
+            out.append(
+                f"bridged {self.bridged_gaps} gaps: {self.interpolated_rows} rows interpolated "
+                "(marked in column 'interpolated')"
+            )
         out.append(
             f"split {self.gap_splits} times at gaps and {self.jump_splits} times at confirmed "
             f"jumps; dropped {self.pieces_too_short} pieces too short"
@@ -186,6 +228,8 @@ def import_state_vectors(
     if not pieces:
         raise AdsbInputError(_nothing_left(summary, "no trajectory is left"))
     out = pd.concat(pieces, ignore_index=True)
+    if "interpolated" in out.columns:
+        summary.interpolated_rows = int(out["interpolated"].sum())
     summary.trajectories = int(out["traj_id"].nunique())
     summary.rows_written = len(out)
     metadata = {
@@ -346,7 +390,9 @@ def _track_pieces(
     split_before = split_before[keep]
     time_s = rows["time_s"].to_numpy()
     native_step = float(np.median(np.diff(time_s))) if time_s.size > 1 else settings.dt_s
-    max_gap_s = (settings.max_gap_steps + 1) * max(settings.dt_s, native_step)
+    max_gap_s = max(
+        (settings.max_gap_steps + 1) * max(settings.dt_s, native_step), settings.bridge_gap_s
+    )
     gap = np.concatenate([[False], np.diff(time_s) > max_gap_s + 1e-9])
     summary.gap_splits += int(gap.sum())
     piece_index = np.cumsum(gap | split_before)
@@ -357,7 +403,10 @@ def _track_pieces(
         if len(piece) < 2 or duration < settings.min_duration_s:
             summary.pieces_too_short += 1
             continue
-        pieces.append(_resample_piece(icao24, int(k), piece, settings, time_origin))
+        frame = _resample_piece(icao24, int(k), piece, settings, time_origin)
+        if settings.bridge_gap_s > 0:
+            summary.bridged_gaps += _bridge_gaps(frame, piece, native_step, time_origin)
+        pieces.append(frame)
     return pieces
 
 
@@ -381,16 +430,63 @@ def _resample_piece(
     return frame
 
 
+def _bridge_gaps(
+    frame: pd.DataFrame, piece: pd.DataFrame, native_step: float, time_origin: float
+) -> int:
+    """Mark the rows of ``frame`` inside gaps of ``piece`` and lay them on Hermite curves.
+
+    Edits ``frame`` (one resampled piece) in place; returns the number of gaps that
+    hold at least one of its rows.
+    """
+    time_s = piece["time_s"].to_numpy()
+    grid = frame["t"].to_numpy() + time_origin
+    # The report at or before each row, and whether the row lies strictly inside a gap after it.
+    tolerance = 1e-6 * max(native_step, 1e-3)
+    before = np.clip(np.searchsorted(time_s, grid + tolerance, "right") - 1, 0, time_s.size - 2)
+    is_gap = np.diff(time_s) > GAP_INTERVALS * native_step
+    after_start = grid > time_s[before] + tolerance
+    inside = is_gap[before] & after_start & (grid < time_s[before + 1] - tolerance)
+    frame["interpolated"] = inside
+    if not inside.any():
+        return 0
+    rows, start = np.flatnonzero(inside), before[inside]
+    positions = piece[["x", "y", "z"]].to_numpy()
+    reported = np.column_stack(list(_reported_velocities(piece).values()))
+    v0, v1 = reported[start], reported[start + 1]
+    p0, p1 = positions[start], positions[start + 1]
+    t0, t1 = time_s[start], time_s[start + 1]
+    # Per axis: a curve where both ends report a velocity ...
+    curved = np.isfinite(v0) & np.isfinite(v1)
+    v0, v1 = np.where(curved, v0, 0.0), np.where(curved, v1, 0.0)
+    # ... and the gap's mean velocity agrees with them (else the feed contradicts itself).
+    chord = np.where(curved, (p1 - p0) / (t1 - t0)[:, None], 0.0)
+    fraction, floor = BRIDGE_SPEED_TOLERANCE
+    speed = np.maximum(np.linalg.norm(v0, axis=1), np.linalg.norm(v1, axis=1))
+    agrees = np.linalg.norm(chord - (v0 + v1) / 2, axis=1) <= fraction * speed + floor
+    curved &= agrees[:, None]
+    curve, slope = hermite_bridge(t0, t1, p0, p1, v0, v1, grid[rows])
+    for k, (position, velocity) in enumerate((("x", "vx"), ("y", "vy"), ("z", "vz"))):
+        use = rows[curved[:, k]]
+        frame.loc[frame.index[use], position] = curve[curved[:, k], k]
+        frame.loc[frame.index[use], velocity] = slope[curved[:, k], k]
+    return int(np.unique(start).size)
+
+
+def _reported_velocities(piece: pd.DataFrame) -> dict[str, NDArray[np.float64]]:
+    """ENU velocity components, m/s, from ground speed, track and vertical rate (NaN if missing)."""
+    speed = piece["groundspeed_kt"].to_numpy() * KNOT_MPS
+    track = np.radians(piece["track_deg"].to_numpy())
+    climb = piece["vertical_rate_fpm"].to_numpy() * FOOT_PER_MINUTE_MPS
+    return {"vx": speed * np.sin(track), "vy": speed * np.cos(track), "vz": climb}
+
+
 def _velocities(
     piece: pd.DataFrame,
     time_s: NDArray[np.float64],
     query: NDArray[np.float64],
     positions: dict[str, NDArray[np.float64]],
 ) -> dict[str, NDArray[np.float64]]:
-    speed = piece["groundspeed_kt"].to_numpy() * KNOT_MPS
-    track = np.radians(piece["track_deg"].to_numpy())
-    climb = piece["vertical_rate_fpm"].to_numpy() * FOOT_PER_MINUTE_MPS
-    reported = {"vx": speed * np.sin(track), "vy": speed * np.cos(track), "vz": climb}
+    reported = _reported_velocities(piece)
     out: dict[str, NDArray[np.float64]] = {}
     for (name, values), axis in zip(reported.items(), ("x", "y", "z"), strict=True):
         valid = np.isfinite(values)

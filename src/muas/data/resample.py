@@ -33,6 +33,48 @@ def time_grid(t_start: float, t_end: float, dt: float) -> NDArray[np.float64]:
     return np.arange(first, last + 1, dtype=float) * dt
 
 
+def hermite_bridge(
+    t0: float | NDArray[np.float64],
+    t1: float | NDArray[np.float64],
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    v0: NDArray[np.float64],
+    v1: NDArray[np.float64],
+    query: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Cubic Hermite curves across gaps: positions and velocities at ``query``.
+
+    Each curve passes through ``p0`` at ``t0`` and ``p1`` at ``t1`` with the
+    velocities ``v0``, ``v1`` there (seconds, metres, m/s). For m query
+    times and k axes: ``t0``, ``t1`` are scalars (one gap) or shape (m,)
+    (the gap of each query); ``p0 … v1`` shape (k,) or (m, k). Across a turn
+    the curve follows the arc where a straight line cuts the corner: over
+    20 s of a standard-rate turn (3 °/s) at 60 m/s the chord passes up to
+    154 m inside the arc, the Hermite curve at most 4 m off it (error
+    ≤ v ω³ T⁴ / 384).
+
+    Returns:
+        positions and velocities, shape (m, k).
+    """
+    start = np.asarray(t0, dtype=float)
+    duration = np.asarray(t1, dtype=float) - start
+    s = (np.asarray(query, dtype=float) - start) / duration
+    s, duration = s[:, None], np.broadcast_to(duration, s.shape)[:, None]
+    s2, s3 = s * s, s * s * s
+    positions = (
+        (2 * s3 - 3 * s2 + 1) * p0
+        + (s3 - 2 * s2 + s) * duration * v0
+        + (-2 * s3 + 3 * s2) * p1
+        + (s3 - s2) * duration * v1
+    )
+    velocities = (
+        (6 * s2 - 6 * s) * (p0 - p1) / duration
+        + (3 * s2 - 4 * s + 1) * v0
+        + (3 * s2 - 2 * s) * v1
+    )
+    return positions, velocities
+
+
 def split_at_gaps(table: TrajectoryTable, max_gap_s: float, min_points: int = 2) -> TrajectoryTable:
     """Split each trajectory where consecutive samples are more than ``max_gap_s`` apart.
 
@@ -58,8 +100,10 @@ def resample_table(
 ) -> TrajectoryTable:
     """Resample every trajectory onto multiples of ``dt`` by linear interpolation.
 
-    Positions, velocities and other numeric columns are interpolated; text
-    columns take the value of the last sample at or before each new time.
+    Positions, velocities and other numeric columns are interpolated; boolean
+    columns (such as ADS-B's ``interpolated``) are true where either sample
+    around the new time is; text columns take the value of the last sample at
+    or before each new time.
 
     Args:
         dt: the new step, seconds (> 0).
@@ -72,12 +116,17 @@ def resample_table(
     if not (math.isfinite(dt) and dt > 0):
         raise TableError(f"resampling step must be a positive number of seconds, got {dt}")
     frame = table.frame
+    flags = [
+        c
+        for c in frame.columns
+        if c not in ("traj_id", "t") and pd.api.types.is_bool_dtype(frame[c])
+    ]
     numeric = [
         c
         for c in frame.columns
-        if c not in ("traj_id", "t") and pd.api.types.is_numeric_dtype(frame[c])
+        if c not in ("traj_id", "t", *flags) and pd.api.types.is_numeric_dtype(frame[c])
     ]
-    text = [c for c in frame.columns if c not in ("traj_id", "t", *numeric)]
+    text = [c for c in frame.columns if c not in ("traj_id", "t", *numeric, *flags)]
     pieces = []
     for traj_id, rows in table.groups():
         t = rows["t"].to_numpy()
@@ -99,6 +148,9 @@ def resample_table(
         columns: dict[str, object] = {"traj_id": traj_id, "t": grid}
         for column in numeric:
             columns[column] = np.interp(query, t, rows[column].to_numpy(dtype=float))
+        for column in flags:
+            # Exactly on a sample: its own flag; between two: either one's.
+            columns[column] = np.interp(query, t, rows[column].to_numpy(dtype=float)) > 0
         if text:
             previous = np.clip(
                 np.searchsorted(t, query + _GRID_TOLERANCE * dt, "right") - 1, 0, None

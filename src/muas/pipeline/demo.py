@@ -42,6 +42,7 @@ from muas.pipeline.stages import (
     avoidance_stage,
     campaign_stage,
     dataset_stage,
+    held_out_intruders,
     models_stage,
     risk_stage,
 )
@@ -152,6 +153,10 @@ def run_demo(
     table2_frame = pd.read_csv(out / "table2.csv")
     lines += [table2_markdown(table2_frame), ""]
 
+    # Intruders of the closed-loop stages come from the test split only: never from the
+    # trajectories the in-loop predictor trained or was validated on (SPEC §9).
+    intruders = held_out_intruders(dataset, out / "models")
+
     # 4. risk over one encounter -------------------------------------------------------------
     tdc = TdcSettings(rule="time-aligned", trials=settings.trials)
     key = cache.key("risk", models_key, asdict(tdc))
@@ -172,10 +177,12 @@ def run_demo(
 
     # 5. one closed-loop avoidance ----------------------------------------------------------
     simulation = with_tdc(SimulationSettings(), trials=settings.trials)
-    key = cache.key("avoidance", models_key, dataset_key, asdict(simulation), settings.seed)
+    key = cache.key(
+        "avoidance", models_key, dataset_key, "test-split", asdict(simulation), settings.seed
+    )
     record = cache.load("avoidance", key, [out / "run" / "trajectory.parquet"])
     if begin(5, "flying one encounter closed-loop (VO-MPC)", record):
-        record = avoidance_stage(out, dataset, settings.seed, simulation)
+        record = avoidance_stage(out, intruders, settings.seed, simulation)
         cache.store("avoidance", key, record)
     assert record is not None
     avoidance = record
@@ -197,16 +204,19 @@ def run_demo(
         simulation=simulation,
     )
     key = cache.key(
-        "campaign", models_key, dataset_key, campaign.fingerprint(), settings.encounters
+        "campaign", models_key, dataset_key, "test-split", campaign.fingerprint(),
+        settings.encounters,
     )
     campaign_dir = out / "campaign"
     record = cache.load("campaign", key, [campaign_dir / "table3.csv"])
     if begin(6, f"running a campaign: {settings.encounters} encounters per cell (Table 3)", record):
         # The campaign resumes run by run; only other settings (not more encounters)
         # make it start again.
-        started = cache.key("campaign", models_key, dataset_key, campaign.fingerprint())
+        started = cache.key(
+            "campaign", models_key, dataset_key, "test-split", campaign.fingerprint()
+        )
         record = campaign_stage(
-            campaign_dir, campaign, dataset, cache, started, settings.jobs, progress
+            campaign_dir, campaign, intruders, cache, started, settings.jobs, progress
         )
         cache.store("campaign", key, record)
     runs = pd.read_parquet(campaign_dir / "runs.parquet")

@@ -6,6 +6,7 @@ in the stage cache); the files it writes are listed in its docstring.
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -186,6 +187,15 @@ def risk_stage(out: Path, dataset: TrajectoryTable, seed: int, tdc: TdcSettings)
         "first_alert_s": None if first is None else float(first),
         "title": title,
     }
+
+
+def held_out_intruders(dataset: TrajectoryTable, model_dir: Path) -> TrajectoryTable:
+    """The trajectories of ``dataset`` in the model directory's test split (``split.json``):
+    the only ones the closed loop may fly as intruders."""
+    split = json.loads((model_dir / "split.json").read_text(encoding="utf-8"))
+    test = {str(i) for i in split["test"]}
+    frame = dataset.frame[dataset.frame["traj_id"].astype(str).isin(test)]
+    return dataset.replace_frame(frame, "test split")
 
 
 def avoidance_stage(

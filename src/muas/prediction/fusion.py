@@ -17,21 +17,40 @@ through the Kalman gain. The paper does not say what z_t is when forecasting
    step the constant-acceleration prior F x is corrected with the LSTM's
    rolled-out prediction as a pseudo-observation whose noise R_k is the
    LSTM's per-axis residual variance at horizon step k on the validation
-   split. Q is chosen on the validation split from a grid (Table 1's 10·I
-   among them), so the fusion is never worse than the LSTM there; where the
-   LSTM is much better than the kinematic prior, the chosen Q is large and
-   the fused forecast follows the LSTM. The fused covariance is the
-   forecast's covariance.
+   split. The fused covariance is the forecast's covariance.
+
+Choosing Q (:func:`fit_fusion`). The candidates are Q ∈ :data:`Q_GRID`·I
+(Table 1's 10·I among them) and the limit Q → ∞, where the gain on the
+position is the identity and the fused forecast *is* the LSTM's
+(``network_only``; implemented exactly, not as a large Q). A finite Q is
+taken only when the validation split can tell that it helps:
+
+- at least :attr:`FusionSelection.min_trajectories` validation
+  trajectories (10), and
+- the best finite Q (lowest validation ADE) beats the LSTM alone in a
+  one-sided paired t-test across validation *trajectories* (the windows of
+  one trajectory overlap and are not independent) at level 5 %, Bonferroni
+  corrected for the number of Q tried: mean per-trajectory ADE gain
+  > t_{n−1, 1−0.05/|grid|} × its standard error.
+
+Otherwise the fusion follows the LSTM. So on the test split the fusion is the
+LSTM unless validation showed, beyond its own noise, that the kinematic prior
+improves it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import math
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import t as student_t
 
-from muas.data.windows import DEFAULT_WINDOW
-from muas.prediction.base import Forecast, check_history, error_metrics
+from muas.data.windows import DEFAULT_WINDOW, Windows
+from muas.errors import MuasInputError
+from muas.prediction.base import Forecast, check_history
 from muas.prediction.ekf import (
     MEASUREMENT,
     STATE_SIZE,
@@ -66,6 +85,10 @@ class EkfLstmPredictor:
     """Known σ of measured histories, m. When > 0 the history is first filtered
     (Table 1's Q, R = σ²·I) and the LSTM forecasts from the filtered positions:
     the tracking use of the fusion in front of the forecasting use."""
+    network_only: bool = False
+    """The limit Q → ∞: the forecast mean is the network's own forecast, exactly,
+    and the covariance the posterior of that limit, diag(R_k). :func:`fit_fusion`
+    chooses it when validation cannot show that a finite Q helps."""
     _f: FloatArray = field(init=False, repr=False, compare=False)
     _history_gains: FloatArray = field(init=False, repr=False, compare=False)
     _tracking_gains: FloatArray = field(init=False, repr=False, compare=False)
@@ -99,6 +122,9 @@ class EkfLstmPredictor:
             gains[k] = kf_gain(p, MEASUREMENT, r)
             _, p = kf_update(x_dummy, p, np.zeros((1, 3)), MEASUREMENT, r)
             covariances[k] = p[:3, :3]
+        if self.network_only:
+            # Q → ∞: P⁻ → ∞, so the gain on positions → I and P⁺ → R_k.
+            covariances = np.stack([np.diag(r) for r in self.pseudo_noise])
         tracking = EkfSettings(measurement_noise=max(self.measurement_noise_m, 1e-3) ** 2)
         object.__setattr__(self, "_tracking_gains", filter_gains(self.history, f, tracking)[0])
         object.__setattr__(self, "_f", f)
@@ -137,8 +163,11 @@ class EkfLstmPredictor:
         """Roll the filtered states ``x`` (n, 9) forward, fused with LSTM positions (n, H, 3)."""
         covariances = self._covariances
         n = len(observations)
-        flat = x @ self._from_state + observations.reshape(n, -1) @ self._from_observations
-        means = flat.reshape(n, self.horizon, 3)
+        if self.network_only:
+            means = np.array(observations, dtype=float)
+        else:
+            flat = x @ self._from_state + observations.reshape(n, -1) @ self._from_observations
+            means = flat.reshape(n, self.horizon, 3)
         if self.step_rmse is not None:
             rmse = np.broadcast_to(self.step_rmse, (n, self.horizon)).copy()
         else:
@@ -152,36 +181,168 @@ class EkfLstmPredictor:
         )
 
 
+NETWORK_ONLY = "network-only"
+"""Key of the Q → ∞ candidate (the LSTM alone) in :attr:`FusionChoice.validation_ade`."""
+
+
+@dataclass(frozen=True)
+class FusionSelection:
+    """When validation may choose a finite Q over the LSTM alone (see the module docstring)."""
+
+    grid: tuple[float, ...] = Q_GRID
+    """Finite process-noise levels tried, Q = q·I9."""
+    min_trajectories: int = 10
+    """Fewer validation trajectories than this: follow the LSTM without testing. Below
+    about ten, the spread of per-trajectory errors (heavy-tailed: one circling flight
+    can dominate) is itself too uncertain for a paired test to mean anything."""
+    significance: float = 0.05
+    """One-sided level of the paired t-test, before the Bonferroni correction over ``grid``."""
+
+    def __post_init__(self) -> None:
+        if not self.grid or any(not (math.isfinite(q) and q > 0) for q in self.grid):
+            raise MuasInputError(f"fusion Q grid must hold positive numbers, got {self.grid}")
+        if self.min_trajectories < 2:
+            raise MuasInputError(
+                f"fusion min_trajectories must be >= 2, got {self.min_trajectories}"
+            )
+        if not 0 < self.significance < 1:
+            raise MuasInputError(
+                f"fusion significance must be in (0, 1), got {self.significance}"
+            )
+
+
+@dataclass(frozen=True)
+class FusionChoice:
+    """What :func:`fit_fusion` chose on validation, and why."""
+
+    process_noise: float | None
+    """The chosen q of Q = q·I, or ``None`` for the LSTM alone (Q → ∞)."""
+    validation_ade: dict[str, float]
+    """Validation ADE over all windows, m, of every candidate: ``str(q)`` and
+    :data:`NETWORK_ONLY`."""
+    best_q: float
+    """The finite q with the lowest validation ADE (the one tested)."""
+    trajectories: int
+    """Validation trajectories (the paired test's sample size)."""
+    gain_m: float
+    """Mean over validation trajectories of (LSTM ADE − fused ADE at ``best_q``), m."""
+    standard_error_m: float
+    """Standard error of ``gain_m``, m (NaN with fewer than two trajectories)."""
+    critical_t: float
+    """The t value ``gain_m / standard_error_m`` had to exceed (NaN when not tested)."""
+    reason: str
+    """One line: the rule that decided."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able: NaN as ``None``."""
+        return {
+            k: None if isinstance(v, float) and math.isnan(v) else v
+            for k, v in asdict(self).items()
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FusionChoice:
+        """Inverse of :meth:`to_dict`."""
+        def number(key: str) -> float:
+            return math.nan if data[key] is None else float(data[key])
+
+        chosen = data["process_noise"]
+        return cls(
+            process_noise=None if chosen is None else float(chosen),
+            validation_ade={str(k): float(v) for k, v in data["validation_ade"].items()},
+            best_q=float(data["best_q"]),
+            trajectories=int(data["trajectories"]),
+            gain_m=number("gain_m"),
+            standard_error_m=number("standard_error_m"),
+            critical_t=number("critical_t"),
+            reason=str(data["reason"]),
+        )
+
+
+def _trajectory_means(values: FloatArray, traj_ids: NDArray[np.object_]) -> FloatArray:
+    """Mean of ``values`` (n,) per trajectory, in sorted id order."""
+    _, index = np.unique(traj_ids.astype(str), return_inverse=True)
+    sums = np.bincount(index, weights=values)
+    result: FloatArray = sums / np.bincount(index)
+    return result
+
+
 def fit_fusion(
     network: NeuralPredictor,
-    val_history: FloatArray,
-    val_future: FloatArray,
+    val: Windows,
     base: EkfSettings | None = None,
-    grid: tuple[float, ...] = Q_GRID,
-) -> tuple[EkfLstmPredictor, dict[float, float]]:
-    """Fit R_k from the network's validation residuals and choose Q on validation ADE.
+    selection: FusionSelection | None = None,
+) -> tuple[EkfLstmPredictor, FusionChoice]:
+    """Fit R_k from the network's validation residuals and choose Q (module docstring).
 
-    Returns the fused predictor (with its validation RMSE(t)) and the
-    validation ADE of every Q tried.
+    Args:
+        network: the trained LSTM.
+        val: validation windows, with their trajectory ids (the test pairs by trajectory).
+        base: filter settings other than Q (Table 1's by default).
+        selection: the candidates and the rule; defaults when ``None``.
+
+    Returns:
+        The fused predictor, with its validation RMSE(t), and the choice.
     """
     base = base or EkfSettings()
-    observations = network.predict_positions(val_history)  # the same for every Q: once
-    residual = observations - val_future
+    selection = selection or FusionSelection()
+    if len(val) == 0:
+        raise MuasInputError("the fusion needs validation windows to fit R_k")
+    observations = network.predict_positions(val.history)  # the same for every Q: once
+    residual = observations - val.future
     pseudo_noise = np.maximum(np.mean(residual**2, axis=0), 1e-4)  # (H, 3)
-    scores: dict[float, float] = {}
-    best: EkfLstmPredictor | None = None
-    best_fused = observations
-    for q in grid:
+    lstm_error = np.linalg.norm(residual, axis=-1).mean(axis=1)  # per window, m
+    ade: dict[str, float] = {NETWORK_ONLY: float(lstm_error.mean())}
+    best: tuple[EkfLstmPredictor, FloatArray, FloatArray] | None = None
+    for q in selection.grid:
         candidate = EkfLstmPredictor(network, pseudo_noise, replace(base, process_noise=q))
-        state = apply_gains(val_history, candidate._f, candidate._history_gains)
-        fused_mean = candidate._fuse(state, observations).mean
-        ade = error_metrics(fused_mean, val_future).ade
-        scores[q] = ade
-        if best is None or ade < scores[best.ekf.process_noise]:
-            best, best_fused = candidate, fused_mean
-    assert best is not None  # the grid is not empty
-    step_rmse = np.sqrt(np.mean((best_fused - val_future) ** 2, axis=(0, 2)))
-    return replace(best, step_rmse=step_rmse), scores
+        state = apply_gains(val.history, candidate._f, candidate._history_gains)
+        fused = candidate._fuse(state, observations).mean
+        error = np.linalg.norm(fused - val.future, axis=-1).mean(axis=1)
+        ade[str(q)] = float(error.mean())
+        if best is None or ade[str(q)] < ade[str(best[0].ekf.process_noise)]:
+            best = (candidate, fused, error)
+    assert best is not None  # FusionSelection refuses an empty grid
+    fused_predictor, fused_mean, fused_error = best
+    best_q = fused_predictor.ekf.process_noise
+    gains = _trajectory_means(lstm_error - fused_error, val.traj_ids)
+    n = len(gains)
+    gain = float(gains.mean())
+    se = float(gains.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    critical = math.nan
+    if n < selection.min_trajectories:
+        chosen = False
+        reason = (
+            f"{n} validation trajectories, fewer than the {selection.min_trajectories} "
+            "needed to choose: the LSTM alone (Q → ∞)"
+        )
+    else:
+        level = selection.significance / len(selection.grid)
+        critical = float(student_t.ppf(1 - level, n - 1))
+        chosen = gain > 0 and (se == 0 or gain > critical * se)
+        verdict = "exceeds" if chosen else "does not exceed"
+        reason = (
+            f"Q = {best_q:g}·I gains {gain:.1f} ± {se:.1f} m per trajectory over "
+            f"{n} validation trajectories; t {verdict} {critical:.2f} "
+            f"(one-sided {selection.significance:g}, Bonferroni over {len(selection.grid)} Q)"
+        ) + ("" if chosen else ": the LSTM alone (Q → ∞)")
+    choice = FusionChoice(
+        process_noise=best_q if chosen else None,
+        validation_ade=ade,
+        best_q=best_q,
+        trajectories=n,
+        gain_m=gain,
+        standard_error_m=se,
+        critical_t=critical,
+        reason=reason,
+    )
+    if chosen:
+        predictor, mean = fused_predictor, fused_mean
+    else:
+        predictor = EkfLstmPredictor(network, pseudo_noise, base, network_only=True)
+        mean = observations
+    step_rmse = np.sqrt(np.mean((mean - val.future) ** 2, axis=(0, 2)))
+    return replace(predictor, step_rmse=step_rmse), choice
 
 
 @dataclass

@@ -4,8 +4,10 @@ Steps: split by trajectory (70/15/15, stratified by maneuver, seeded); cut
 windows at the predictor step (training windows augmented with shifted
 resampling phases when the data are finer); train the CNN and the LSTM with
 the preset's representation and output mode; fit the EKF–LSTM fusion (R_k
-from LSTM validation residuals, Q on validation ADE); calibrate the RMSE(t) of
-the physical baselines on validation windows.
+from LSTM validation residuals; a finite Q only where validation shows, by a
+paired test across trajectories, that it beats the LSTM alone, see
+:mod:`muas.prediction.fusion`); calibrate the RMSE(t) of the physical
+baselines on validation windows.
 """
 
 from __future__ import annotations
@@ -15,13 +17,14 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from muas.data.fingerprint import table_fingerprints
 from muas.data.table import TrajectoryTable
 from muas.data.windows import DEFAULT_WINDOW, Split, Windows, make_windows, split_by_trajectory
 from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
 from muas.prediction.calibration import calibrate
 from muas.prediction.ekf import KalmanPredictor
-from muas.prediction.fusion import fit_fusion
+from muas.prediction.fusion import FusionChoice, fit_fusion
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, OutputMode
 from muas.prediction.registry import NETWORKS
@@ -102,7 +105,8 @@ class ModelBundle:
     preset: str
     train_settings: dict[str, TrainSettings] = field(default_factory=dict)
     logs: dict[str, TrainLog] = field(default_factory=dict)
-    fusion_scores: dict[float, float] = field(default_factory=dict)
+    fusion: FusionChoice | None = None
+    """How the EKF–LSTM chose Q on validation (``None``: not fitted in this session)."""
     data: dict[str, Any] = field(default_factory=dict)
 
 
@@ -184,7 +188,15 @@ def train_models(
         history=plan.history,
         horizon=plan.horizon,
         preset=plan.preset,
-        data={"trajectories": table.n_trajectories, "rows": len(table)},
+        data={
+            "trajectories": table.n_trajectories,
+            "rows": len(table),
+            # What a campaign checks its intruders against (SPEC §9: never the
+            # trajectories the predictor learned from), by content.
+            "trajectory_fingerprints": table_fingerprints(
+                table, set(split.part("train")) | set(split.part("val"))
+            ),
+        },
     )
     for name in plan.networks:
         settings = train_settings(plan, name)
@@ -203,8 +215,8 @@ def train_models(
         )
     lstm = predictors.get("lstm")
     if isinstance(lstm, NeuralPredictor):
-        fused, scores = fit_fusion(lstm, val.history, val.future)
+        fused, choice = fit_fusion(lstm, val)
         predictors["ekf-lstm"] = fused
-        bundle.fusion_scores = scores
-        log.info("ekf-lstm: chose Q = %g·I on validation ADE", fused.ekf.process_noise)
+        bundle.fusion = choice
+        log.info("ekf-lstm: %s", choice.reason)
     return bundle

@@ -5,7 +5,10 @@ Layout::
     MODEL_DIR/
       config.json     format version, muas / torch versions, step, L, H, preset,
                       network settings, representations, calibration RMSE(t),
-                      fusion R_k and Q, training logs
+                      fusion R_k, Q and whether it follows the LSTM alone
+                      (``network_only``; absent in directories of earlier
+                      versions, which read as ``false``: their fused Q),
+                      training logs
       split.json      trajectory ids of train / val / test
       lstm.pt, cnn.pt state_dicts, loaded with ``weights_only=True``
 
@@ -29,7 +32,7 @@ from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
 from muas.prediction.calibration import Calibrated
 from muas.prediction.ekf import EkfSettings, KalmanPredictor
-from muas.prediction.fusion import EkfLstmPredictor
+from muas.prediction.fusion import EkfLstmPredictor, FusionChoice
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import ModelBundle
@@ -85,8 +88,10 @@ def save_bundle(bundle: ModelBundle, directory: str | Path) -> Path:
             "process_noise": fused.ekf.process_noise,
             "measurement_noise": fused.ekf.measurement_noise,
             "pseudo_noise": fused.pseudo_noise.tolist(),
-            "validation_ade_by_q": {str(k): v for k, v in bundle.fusion_scores.items()},
+            "network_only": fused.network_only,
         }
+        if bundle.fusion is not None:
+            config["fusion"]["choice"] = bundle.fusion.to_dict()
     with atomic_directory(directory, marker="config.json") as tmp:
         (tmp / "config.json").write_text(json.dumps(config, indent=2) + "\n")
         (tmp / "split.json").write_text(json.dumps(bundle.split.to_dict()) + "\n")
@@ -170,6 +175,8 @@ def load_bundle(directory: str | Path) -> ModelBundle:
                 measurement_noise=float(fusion["measurement_noise"]),
             ),
             step_rmse=calibration.get("ekf-lstm"),
+            # Written before the choice existed: those directories always fused with their Q.
+            network_only=bool(fusion.get("network_only", False)),
         )
     logs = {name: TrainLog(**entry) for name, entry in config.get("logs", {}).items()}
     return ModelBundle(
@@ -182,4 +189,5 @@ def load_bundle(directory: str | Path) -> ModelBundle:
         train_settings=train_settings,
         logs=logs,
         data=dict(config.get("data", {})),
+        fusion=FusionChoice.from_dict(fusion["choice"]) if fusion and "choice" in fusion else None,
     )

@@ -46,7 +46,8 @@ class RiskEstimate:
     se_step: FloatArray
     """(P,): Monte Carlo standard error of ``p_step``."""
     se_total: FloatArray
-    """(P,): standard error of ``p_total`` (delta method)."""
+    """(P,): standard error of ``p_total`` (delta method for the product,
+    binomial for a joint event)."""
     p_by_start: FloatArray
     """(P, k): P_c of the cones starting 0..k−1 steps ahead."""
     alert: NDArray[np.bool_]
@@ -54,7 +55,11 @@ class RiskEstimate:
 
     @classmethod
     def from_probabilities(
-        cls, p_by_start: FloatArray, trials: int, alert_threshold: float
+        cls,
+        p_by_start: FloatArray,
+        trials: int,
+        alert_threshold: float,
+        p_total: FloatArray | None = None,
     ) -> RiskEstimate:
         """The estimate from Monte Carlo P_c (P, k) of cones starting 0..k−1 steps ahead.
 
@@ -62,9 +67,16 @@ class RiskEstimate:
             p_by_start: conflict probabilities, each the share of ``trials`` trials.
             trials: Monte Carlo trials behind each probability (for the standard errors).
             alert_threshold: alert where P_total exceeds this.
+            p_total: (P,) the joint probability measured as one event over the
+                same ``trials`` (binomial standard error); ``None``: the
+                product 1 − Π(1 − P_c) (:func:`joint`).
         """
         se = standard_error(p_by_start, trials)
-        total, se_total = joint(p_by_start, se)
+        if p_total is None:
+            total, se_total = joint(p_by_start, se)
+        else:
+            total = np.asarray(p_total, dtype=float)
+            se_total = standard_error(total, trials)
         return cls(
             p_step=p_by_start[:, 0],
             p_total=total,

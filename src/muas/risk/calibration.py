@@ -9,7 +9,9 @@ forecasts both, its RMSE(t) calibrated on a separate set of encounters from
 the same world; each estimator gives P_c for the cones starting now. The
 event is "the true paths come within D_s of each other within the cone's
 Tc steps" (checked at 0.1 s). A calibrated estimator's P_c matches the
-observed frequency of the event in every probability bin.
+observed frequency of the event in every probability bin. With
+``joint_steps`` = k the joint P_total is scored instead, against "within D_s
+at the same time during the next k − 1 + Tc steps", the event it estimates.
 """
 
 from __future__ import annotations
@@ -117,8 +119,14 @@ def reliability(
     separation_m: float = 40.0,
     seed: int = 0,
     bins: int = 10,
+    joint_steps: int | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Brier scores and reliability bins of each estimator.
+
+    ``joint_steps``: ``None`` scores P_c of the cones starting now (the
+    event: within D_s during the next Tc steps); k scores P_total (the
+    estimators' own k must be k), against the event during the next
+    k − 1 + Tc steps.
 
     Returns:
         ``scores`` (estimator, brier, mean_p, observed, n) and ``table``
@@ -137,12 +145,14 @@ def reliability(
         test["intruder_history"], calibrated.forecast(test["intruder_history"])
     )
     now = np.flatnonzero(np.isclose(test["t"], 0.0))[0]
-    window = slice(now, now + cone_steps * 10 + 1)
+    steps = cone_steps if joint_steps is None else joint_steps - 1 + cone_steps
+    window = slice(now, now + steps * 10 + 1)
     event = test["distance"][:, window].min(axis=1) < separation_m
     scores, rows = [], []
     edges = np.linspace(0, 1, bins + 1)
     for name, estimator in estimators.items():
-        p = estimator.estimate(path_own, rmse_own, path_intruder, rmse_intruder, rng).p_step
+        estimate = estimator.estimate(path_own, rmse_own, path_intruder, rmse_intruder, rng)
+        p = estimate.p_step if joint_steps is None else estimate.p_total
         scores.append(
             (name, float(np.mean((p - event) ** 2)), float(p.mean()), float(event.mean()), n)
         )

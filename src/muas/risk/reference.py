@@ -8,14 +8,21 @@ other at the same time, the relative motion between sampled times taken as
 straight. With many samples this is the probability the TDC estimates are
 judged against: it has the along-track spread and the curved path that a
 straight cone with flat disks leaves out.
+
+P_total follows ``settings.joint`` as in :mod:`muas.risk.tdc`: ``product``
+combines the per-window P_c as independent; ``event`` draws each trial once
+per pair, one draw per future time shared by every window reaching that time,
+and counts the trials with a conflict in any window.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from muas.risk.base import RiskEstimate, check_pair
 from muas.risk.tdc import TdcSettings, orthonormal_basis, segment_distance_sq
@@ -33,17 +40,41 @@ def _at_levels(values: FloatArray, start: int, settings: TdcSettings) -> FloatAr
     return result
 
 
+def _time_columns(start: int, settings: TdcSettings) -> NDArray[np.int64]:
+    """(N+1,): future-time column of the vertex and levels of the window starting ``start``.
+
+    Times start + j·Tc/N on the grid of gcd(N, Tc)/N steps, so that windows
+    reaching the same time share a column.
+    """
+    n, tc = settings.levels, settings.cone_steps
+    g = math.gcd(n, tc)
+    result: NDArray[np.int64] = (start * n + np.arange(n + 1) * tc) // g
+    return result
+
+
 def _disk_errors(
-    path: FloatArray, sigma: FloatArray, trials: int, scale: float, rng: np.random.Generator
+    path: FloatArray,
+    sigma: FloatArray,
+    trials: int,
+    scale: float,
+    rng: np.random.Generator,
+    uniforms: FloatArray | None = None,
 ) -> FloatArray:
-    """Uniform-disk position errors (P, T, N+1, 3) of radius scale·σ across the local path."""
+    """Uniform-disk position errors (P, T, N+1, 3) of radius scale·σ across the local path.
+
+    ``uniforms`` (2, P, T, N+1): the draws to use (ρ, φ); ``None``: draw them from ``rng``.
+    """
     tangent = np.gradient(path, axis=1)
     norm = np.linalg.norm(tangent, axis=-1, keepdims=True)
     tangent = np.where(norm > 1e-9, tangent / np.maximum(norm, 1e-12), [1.0, 0.0, 0.0])
     basis = orthonormal_basis(tangent)  # (P, N+1, 2, 3)
     shape = (path.shape[0], trials, path.shape[1])
-    rho = scale * sigma[:, None] * np.sqrt(rng.random(shape))
-    phi = 2 * np.pi * rng.random(shape)
+    if uniforms is None:
+        rho = scale * sigma[:, None] * np.sqrt(rng.random(shape))
+        phi = 2 * np.pi * rng.random(shape)
+    else:
+        rho = scale * sigma[:, None] * np.sqrt(uniforms[0])
+        phi = 2 * np.pi * uniforms[1]
     errors: FloatArray = (rho * np.cos(phi))[..., None] * basis[:, None, :, 0] + (
         rho * np.sin(phi)
     )[..., None] * basis[:, None, :, 1]
@@ -78,23 +109,45 @@ class GaussianReference:
     ) -> RiskEstimate:
         s = self.settings
         path_a, rmse_a, path_b, rmse_b = check_pair(path_a, rmse_a, path_b, rmse_b)
-        p = np.empty((path_a.shape[0], s.joint_steps))
+        n_pairs = path_a.shape[0]
+        event = s.joint == "event"
+        if event:
+            # One realisation per trial: a draw per future time, shared by the windows.
+            n_columns = int(_time_columns(s.joint_steps - 1, s)[-1]) + 1
+            if self.distribution == "gaussian":
+                shared = rng.standard_normal((n_pairs, s.trials, n_columns, 3))
+            else:
+                shared = rng.random((4, n_pairs, s.trials, n_columns))
+            any_window = np.zeros((n_pairs, s.trials), dtype=bool)
+        p = np.empty((n_pairs, s.joint_steps))
         for start in range(s.joint_steps):
             mean_a, mean_b = _at_levels(path_a, start, s), _at_levels(path_b, start, s)
             sigma_a, sigma_b = _at_levels(rmse_a, start, s), _at_levels(rmse_b, start, s)
             offset = mean_a - mean_b  # (P, N+1, 3)
+            columns = _time_columns(start, s)
             if self.distribution == "gaussian":
                 # The difference of two independent Gaussians is Gaussian.
                 sigma = np.sqrt(sigma_a**2 + sigma_b**2)
-                draws = rng.standard_normal((path_a.shape[0], s.trials, s.levels + 1, 3))
+                if event:
+                    draws = shared[:, :, columns]
+                else:
+                    draws = rng.standard_normal((n_pairs, s.trials, s.levels + 1, 3))
                 separation = offset[:, None] + sigma[:, None, :, None] * draws
             else:
+                own = shared[:2, ..., columns] if event else None
+                other = shared[2:, ..., columns] if event else None
                 separation = (
                     offset[:, None]
-                    + _disk_errors(mean_a, sigma_a, s.trials, s.radius_scale, rng)
-                    - _disk_errors(mean_b, sigma_b, s.trials, s.radius_scale, rng)
+                    + _disk_errors(mean_a, sigma_a, s.trials, s.radius_scale, rng, own)
+                    - _disk_errors(mean_b, sigma_b, s.trials, s.radius_scale, rng, other)
                 )
             # Closest approach along the straight segments between sampled times.
             closest = segment_distance_sq(separation[:, :, :-1], separation[:, :, 1:]).min(axis=-1)
-            p[:, start] = np.mean(closest < s.separation_m**2, axis=-1)
+            hit = closest < s.separation_m**2
+            p[:, start] = np.mean(hit, axis=-1)
+            if event:
+                any_window |= hit
+        if event:
+            total = any_window.mean(axis=-1)
+            return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold, p_total=total)
         return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold)

@@ -21,8 +21,22 @@ Two conflict rules:
 
 P_c = conflicts / trials, with standard error √(p(1−p)/n). The joint risk
 over the next k steps combines the cones starting at the predicted positions
-0..k−1 steps ahead: P_total = 1 − Π(1 − P_c). Everything is vectorised over
-pairs, start steps, trials and points.
+0..k−1 steps ahead, in one of two ways (``TdcSettings.joint``):
+
+- ``product`` (the paper): P_total = 1 − Π(1 − P_c), as if the k windows
+  were independent. They overlap by most of their length, so nearly the
+  same event is counted k times (ten windows at 5 % each read as 40 %).
+- ``event``: P_total is the probability of one event, "a conflict in any of
+  the k windows". Each Monte Carlo trial is one realisation of both
+  aircraft's positions, drawn once per pair: the uniform draws ξ belong to a
+  future *time* (level i of the cone starting s steps ahead lies at
+  s + i·Tc/N steps), and every window that reaches that time uses the same
+  ξ. A trial conflicts if any of its windows does; P_total is the share of
+  conflicting trials, with the binomial standard error. A window certain to
+  conflict makes every trial conflict (P_total = 1).
+
+Either way the per-window P_c (``p_by_start``) keep their meaning.
+Everything is vectorised over pairs, start steps, trials and points.
 
 The default radius scale, 2, gives the disk the per-axis variance of a
 Gaussian of standard deviation RMSE(t) (a uniform disk of radius r has
@@ -40,10 +54,11 @@ from numpy.typing import NDArray
 
 from muas.errors import MuasInputError
 from muas.risk.base import RiskEstimate, check_pair
-from muas.risk.kernels import cone_conflicts
+from muas.risk.kernels import cone_conflicts, shared_cone_conflicts
 from muas.types import FloatArray
 
 Rule = Literal["any-pair", "time-aligned"]
+Joint = Literal["product", "event"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +81,11 @@ class TdcSettings:
     """r(t) = radius_scale · RMSE(t)."""
     rule: Rule = "any-pair"
     """Conflict rule: ``any-pair`` (the paper) or ``time-aligned``."""
+    joint: Joint = "product"
+    """How the k windows combine into P_total: ``product`` (the paper,
+    1 − Π(1 − P_c), windows taken as independent) or ``event`` (the share of
+    trials with a conflict in any window, one realisation per trial shared by
+    all windows; see the module docstring)."""
 
     def __post_init__(self) -> None:
         for name in ("trials", "levels", "cone_steps", "joint_steps"):
@@ -80,6 +100,8 @@ class TdcSettings:
             raise MuasInputError(f"radius scale must be >= 0, got {self.radius_scale}")
         if self.rule not in ("any-pair", "time-aligned"):
             raise MuasInputError(f"unknown TDC rule {self.rule!r} (any-pair, time-aligned)")
+        if self.joint not in ("product", "event"):
+            raise MuasInputError(f"unknown TDC joint {self.joint!r} (product, event)")
 
     @property
     def steps_needed(self) -> int:
@@ -230,7 +252,7 @@ def conflict_probability(
     Level pairs (or, time-aligned, segments) that cannot come within D_s are
     never measured; an entry certain to conflict whatever the draw has
     P_c = 1 exactly, and one where nothing can conflict has P_c = 0: only the
-    uncertain entries are sampled.
+    uncertain entries are sampled, each with its own draws.
     """
     possible, certain = _candidates(a, b, settings)
     p = np.where(certain, 1.0, 0.0)
@@ -250,6 +272,70 @@ def conflict_probability(
     )
     p[todo] = hit.mean(axis=-1)
     return p
+
+
+def time_columns(settings: TdcSettings) -> NDArray[np.int64]:
+    """(k, N): the future-time column of level i of the cone starting s steps ahead.
+
+    Level i (1..N) of that cone lies at s + i·Tc/N steps; columns count these
+    times on the grid of gcd(N, Tc)/N steps from the first level of the first
+    cone, so that equal times share a column (and one trial's draw).
+    """
+    n, tc = settings.levels, settings.cone_steps
+    g = math.gcd(n, tc)
+    starts = np.arange(settings.joint_steps)[:, None]
+    levels = np.arange(1, n + 1)[None, :]
+    result: NDArray[np.int64] = ((starts * n + levels * tc) // g - tc // g).astype(np.int64)
+    return result
+
+
+def event_probability(
+    a: Cones, b: Cones, settings: TdcSettings, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray]:
+    """Per-window P_c (P, k) and the joint P_total (P,) as one event.
+
+    ``a`` and ``b`` hold P·k cone pairs, pair-major (pair p's cones starting
+    0..k−1 steps ahead at rows p·k..p·k+k−1). Each trial draws one ξ per
+    future time and aircraft, shared by every window of its pair; a trial
+    conflicts when any window does (a window certain to conflict: all
+    trials). The same certain / impossible shortcuts as
+    :func:`conflict_probability` apply to each window.
+    """
+    k = settings.joint_steps
+    n_pairs = a.length.shape[0] // k
+    possible, certain = _candidates(a, b, settings)
+    p = np.where(certain, 1.0, 0.0)
+    todo = possible.any(axis=(1, 2)) & ~certain
+    total = certain.reshape(n_pairs, k).any(axis=1).astype(float)
+    if not todo.any():
+        return p.reshape(n_pairs, k), total
+    sampled = todo.reshape(n_pairs, k).any(axis=1)  # pairs with a window to sample
+    rank = np.cumsum(sampled) - 1  # their row among the draws
+    window_columns = time_columns(settings)
+    n_columns = int(window_columns[-1, -1]) + 1
+    shape = (2, int(sampled.sum()), settings.trials, n_columns, 2)
+    xi_a, xi_b = rng.random(shape)
+    pair = np.repeat(np.arange(n_pairs), k)[todo]
+    start = np.tile(np.arange(k), n_pairs)[todo]
+    rows = rank[pair].astype(np.int64)
+    columns = np.ascontiguousarray(window_columns[start])
+    hit: NDArray[np.bool_] = shared_cone_conflicts(
+        *_arrays(_select(a, todo)),
+        xi_a,
+        *_arrays(_select(b, todo)),
+        xi_b,
+        rows,
+        columns,
+        np.ascontiguousarray(possible[todo]),
+        float(settings.separation_m**2),
+        settings.rule == "time-aligned",
+    )
+    p[todo] = hit.mean(axis=-1)
+    by_window = np.zeros((n_pairs * k, settings.trials), dtype=bool)
+    by_window[todo] = hit
+    any_window = by_window.reshape(n_pairs, k, settings.trials).any(axis=1).mean(axis=-1)
+    total = np.where(total == 1.0, 1.0, any_window)
+    return p.reshape(n_pairs, k), total
 
 
 def _arrays(cones: Cones) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -309,5 +395,8 @@ class TdcEstimator:
         own_rows = np.repeat(np.arange(2 * n_pairs) < n_pairs, k).reshape(2 * n_pairs, k)
         flat_a = _select(both, own_rows)
         flat_b = _select(both, ~own_rows)
+        if s.joint == "event":
+            p, total = event_probability(flat_a, flat_b, s, rng)
+            return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold, p_total=total)
         p = conflict_probability(flat_a, flat_b, s, rng).reshape(n_pairs, k)
         return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold)

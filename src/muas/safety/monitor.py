@@ -30,7 +30,7 @@ from typing import Literal
 
 import numpy as np
 
-from muas.control.base import Controller, ControlProblem, ControlResult
+from muas.control.base import Controller, ControlProblem, ControlResult, IntruderForecast
 from muas.control.model import UavModel, saturate_control
 from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
@@ -183,6 +183,7 @@ class SafetyMonitor:
         self._p_total = math.nan
         self._forecast_t = math.nan
         self._forecast_path: FloatArray | None = None
+        self._forecast_rmse: FloatArray | None = None
         if self.controller is not None:
             self.controller.reset()
 
@@ -202,6 +203,7 @@ class SafetyMonitor:
         self._alert = self.alerting.update(estimate)
         self._forecast_t = t
         self._forecast_path = path[1]
+        self._forecast_rmse = rmse[1]
         return True
 
     def intruder_prediction(self, t: float, intruder: FloatArray) -> FloatArray:
@@ -228,6 +230,27 @@ class SafetyMonitor:
         now = np.array([np.interp(age, times, path[:, i]) for i in range(3)])
         shifted: FloatArray = along + (intruder[:3] - now)
         return shifted
+
+    def _intruder_forecast(self, t: float) -> IntruderForecast | None:
+        """The latest forecast of the intruder for planners that look past the controller's
+        horizon, with the nominal path at the forecast's steps from now."""
+        if not getattr(self.controller, "uses_forecast", False):
+            return None
+        if self._forecast_path is None or self._forecast_rmse is None:
+            return None
+        if not (
+            np.all(np.isfinite(self._forecast_path)) and np.all(np.isfinite(self._forecast_rmse))
+        ):
+            return None  # a predictor fault: the planner keeps its last plan
+        step = self.predictor.step_s
+        offsets = np.arange(len(self._forecast_path), dtype=np.float64) * step
+        return IntruderForecast(
+            age_s=max(t - self._forecast_t, 0.0),
+            step_s=step,
+            positions=self._forecast_path,
+            spread_m=self._forecast_rmse,
+            reference=self.path.states(t + offsets),
+        )
 
     def step(
         self, t: float, own_measurement: FloatArray, intruder_measurement: FloatArray
@@ -265,6 +288,7 @@ class SafetyMonitor:
                 self.intruder_prediction(t, intruder),
                 self._own.velocity_covariance + self._intruder.velocity_covariance,
                 vo_active,
+                forecast=self._intruder_forecast(t),
             )
             result = self.controller.solve(problem)
             accel = result.accel

@@ -32,7 +32,9 @@ from muas.errors import MuasInputError
 from muas.prediction.registry import is_learned
 from muas.simulation.encounters import Encounter, EncounterSampler, SuiteSettings
 from muas.simulation.methods import Method, in_loop_predictor, parse_method, resolve_method
+from muas.simulation.metrics import WELL_CLEAR_NAMES, WellClear
 from muas.simulation.run import simulate
+from muas.simulation.suites import TrafficSampler, TrafficSuiteSettings
 from muas.simulation.wiring import SimulationSettings
 
 log = logging.getLogger(__name__)
@@ -58,7 +60,18 @@ class CampaignSettings:
     model_dir: str | None = None
     """A trained model folder for learned in-loop predictors (and the default predictor)."""
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
-    suite: SuiteSettings = field(default_factory=SuiteSettings)
+    suite: SuiteSettings | TrafficSuiteSettings = field(default_factory=SuiteSettings)
+    """The encounters: the default suite (:class:`SuiteSettings`) or an encounter-model
+    suite (:class:`~muas.simulation.suites.TrafficSuiteSettings`)."""
+    well_clear: WellClear = "suas"
+    """Which loss-of-well-clear definition the DAA table reports (every run records all)."""
+    risk_ratios: bool = False
+    """Risk ratios against ``none`` are asked for: a method with base ``none`` must be flown."""
+
+    @property
+    def suite_name(self) -> str:
+        """``default``, ``encounter-model`` or ``nuisance``."""
+        return self.suite.name if isinstance(self.suite, TrafficSuiteSettings) else "default"
 
     def __post_init__(self) -> None:
         if not isinstance(self.encounters, int) or self.encounters < 1:
@@ -77,6 +90,16 @@ class CampaignSettings:
             raise MuasInputError("--methods lists a method twice")
         if self.model_dir is None and any(m.predictor and is_learned(m.predictor) for m in parsed):
             raise MuasInputError("a learned in-loop predictor needs --model-dir")
+        if self.well_clear not in WELL_CLEAR_NAMES:
+            raise MuasInputError(
+                f"unknown well-clear definition {self.well_clear!r} "
+                f"(choose from {', '.join(WELL_CLEAR_NAMES)})"
+            )
+        if self.risk_ratios and not any(m.base == "none" for m in parsed):
+            raise MuasInputError(
+                "risk ratios need runs of the method none over the same encounters: "
+                "add none to --methods"
+            )
 
     def fingerprint(self) -> dict[str, Any]:
         """What must match for a resumed campaign to continue this one."""
@@ -149,7 +172,11 @@ def run_task(task: Task) -> dict[str, Any]:
 
 def make_tasks(settings: CampaignSettings, dataset: TrajectoryTable | None) -> list[Task]:
     """Every run of the campaign, in a fixed order."""
-    sampler = EncounterSampler(0.1, settings.suite, dataset, settings.preset)
+    sampler: EncounterSampler | TrafficSampler
+    if isinstance(settings.suite, TrafficSuiteSettings):
+        sampler = TrafficSampler(settings.suite, 0.1, settings.preset)
+    else:
+        sampler = EncounterSampler(0.1, settings.suite, dataset, settings.preset)
     encounters = [sampler.draw(i, settings.seed) for i in range(settings.encounters)]
     methods = [resolve_method(parse_method(m), settings.model_dir) for m in settings.methods]
     return [

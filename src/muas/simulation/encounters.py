@@ -56,6 +56,14 @@ class Encounter:
     def nominal(self) -> StraightPath:
         return StraightPath(self.own_position, self.own_velocity)
 
+    @property
+    def unmitigated_cpa_s(self) -> float:
+        """Time (s) of the unmitigated closest approach: the design time ``t_cpa_s`` of
+        the geometry where the suite drew one, else found by :meth:`unmitigated_miss`."""
+        if "t_cpa_s" in self.geometry:
+            return float(self.geometry["t_cpa_s"])
+        return self.unmitigated_miss()[0]
+
     def unmitigated_miss(self) -> tuple[float, float]:
         """(time s, 3-D distance m) of closest approach if the UAV does not avoid."""
         t: FloatArray = np.arange(len(self.intruder_positions), dtype=np.float64) * self.dt_s

@@ -2,7 +2,9 @@
 
 A method name is ``BASE[:PREDICTOR]``: ``none``, ``mpc``, ``vo-mpc`` (the
 paper's: VO within 75 m), ``vo-mpc-alert`` (VO from the alert on), ``mpc-long``
-(plain MPC, the longer horizon); the suffix names the intruder predictor in
+(plain MPC, the longer horizon), ``risk-mpc`` (a plan over the predictor's
+horizon with chance constraints from the forecast's spread, tracked by VO-MPC;
+:mod:`muas.control.risk_mpc`); the suffix names the intruder predictor in
 the loop (default: the registry's default for the model directory given,
 :func:`muas.prediction.registry.default_predictor_name`). A name is parsed
 once (:func:`parse_method`) and resolved against the model directory once
@@ -27,7 +29,7 @@ from muas.prediction.registry import (
 )
 from muas.safety.monitor import Activation
 
-BASE_METHODS = ("none", "mpc", "vo-mpc", "vo-mpc-alert", "mpc-long")
+BASE_METHODS = ("none", "mpc", "vo-mpc", "vo-mpc-alert", "mpc-long", "risk-mpc")
 """SPEC §8 method names; a ``:PREDICTOR`` suffix picks the intruder predictor."""
 
 
@@ -45,13 +47,15 @@ class Method:
 
     @property
     def controller(self) -> str | None:
-        """The controller (``mpc`` or ``vo-mpc``), None for ``none``."""
-        return None if self.base == "none" else ("vo-mpc" if "vo" in self.base else "mpc")
+        """The controller (``mpc``, ``vo-mpc`` or ``risk-mpc``), None for ``none``."""
+        if self.base in ("none", "risk-mpc"):
+            return None if self.base == "none" else "risk-mpc"
+        return "vo-mpc" if "vo" in self.base else "mpc"
 
     @property
     def activation(self) -> Activation:
         """When the VO row applies: within the VO range (paper) or from the alert on."""
-        return "alert" if self.base == "vo-mpc-alert" else "range"
+        return "alert" if self.base in ("vo-mpc-alert", "risk-mpc") else "range"
 
     @property
     def long_horizon(self) -> bool:

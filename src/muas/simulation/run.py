@@ -15,6 +15,15 @@ from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
 from muas.simulation.encounters import Encounter
 from muas.simulation.methods import Method
+from muas.simulation.metrics import (
+    NMAC_HORIZONTAL_M,
+    NMAC_VERTICAL_M,
+    WELL_CLEAR_NAMES,
+    closest_approach,
+    first_loss_of_well_clear_s,
+    first_time_inside,
+    window_minimum_m,
+)
 from muas.simulation.wiring import SimulationSettings, build_monitor
 from muas.types import FloatArray
 
@@ -42,6 +51,91 @@ class RunRecord:
     step_time_s: FloatArray
     fallbacks: int
     metrics: dict[str, Any]
+    distance_violation_m: FloatArray | None = None
+    """(T+1,) largest violation of the planned distance rows the solver accepted at each
+    step (an optimal solve with positive slack), metres; NaN where no solve."""
+    vo_violation_mps: FloatArray | None = None
+    """(T+1,) the same for the VO half-spaces, m/s."""
+
+
+SLACK_TOLERANCE = 1e-6
+"""A constraint violation above this (m or m/s) counts as accepted slack."""
+
+
+def event_metrics(
+    t: FloatArray,
+    own: FloatArray,
+    intruder: FloatArray,
+    nominal: FloatArray,
+    alert: FloatArray,
+    p_total: FloatArray,
+    assessed: FloatArray,
+    distance_violation_m: FloatArray,
+    vo_violation_mps: FloatArray,
+    collision_distance_m: float,
+    unmitigated_cpa_s: float,
+    window_s: float,
+    reach_s: float,
+) -> dict[str, Any]:
+    """SPEC §9 per-run metrics, on the piecewise-linear relative motion.
+
+    Args:
+        t: (T,) seconds.
+        own: (T, 6) true UAV states [p, v], m and m/s.
+        intruder: (T, 3) true intruder positions, m.
+        nominal: (T, 3) UAV nominal positions, m.
+        alert, p_total, assessed: (T,) per-step alert flag, latest P_total, 1 where assessed.
+        distance_violation_m, vo_violation_mps: (T,) accepted slack per step (NaN: no solve).
+        collision_distance_m: 3-D separation below this is a collision.
+        unmitigated_cpa_s: when the unmitigated encounter's closest approach happens.
+        window_s: what an assessment's P_total is scored against: the smallest 3-D
+            separation over the next ``window_s`` (k predictor steps).
+        reach_s: the same over the cones' whole reach ((k − 1 + Tc) steps).
+    """
+    relative = intruder - own[:, :3]
+    velocity = (np.gradient(intruder, t, axis=0) if len(t) > 1 else np.zeros_like(intruder)) - own[
+        :, 3:
+    ]
+    separation = closest_approach(t, relative)
+    nmac_time = first_time_inside(t, relative, NMAC_HORIZONTAL_M, NMAC_VERTICAL_M)
+    alerts = np.flatnonzero(alert > 0)
+    alert_time = float(t[alerts[0]]) if len(alerts) else None
+    slack = np.nan_to_num(distance_violation_m, nan=0.0)
+    vo_slack = np.nan_to_num(vo_violation_mps, nan=0.0)
+    at = np.flatnonzero(assessed > 0)
+    times = t[at]
+    metrics: dict[str, Any] = {
+        "min_separation_3d_m": separation.distance_3d_m,
+        "min_separation_h_m": separation.horizontal_m,
+        "time_of_min_separation_s": separation.time_3d_s,
+        "collision": bool(separation.distance_3d_m < collision_distance_m),
+        "nmac": nmac_time is not None,
+        "nmac_time_s": nmac_time,
+    }
+    for name in WELL_CLEAR_NAMES:
+        key = "lowc_" + name.replace("-", "_")
+        lost = first_loss_of_well_clear_s(name, t, relative, velocity)
+        metrics[key] = lost is not None
+        metrics[key + "_time_s"] = lost
+    metrics.update(
+        {
+            "unmitigated_t_cpa_s": float(unmitigated_cpa_s),
+            "alert_lead_s": None if alert_time is None else float(unmitigated_cpa_s - alert_time),
+            "mean_deviation_m": float(np.linalg.norm(own[:, :3] - nominal, axis=1).mean()),
+            "max_slack_m": float(slack.max()) if len(slack) else 0.0,
+            "max_vo_slack_mps": float(vo_slack.max()) if len(vo_slack) else 0.0,
+            "slack_steps": int(np.sum((slack > SLACK_TOLERANCE) | (vo_slack > SLACK_TOLERANCE))),
+            "assessment_t_s": [float(v) for v in times],
+            "assessment_p_total": [float(v) for v in p_total[at]],
+            "assessment_min_separation_m": [
+                float(v) for v in window_minimum_m(t, relative, times, window_s)
+            ],
+            "assessment_min_separation_reach_m": [
+                float(v) for v in window_minimum_m(t, relative, times, reach_s)
+            ],
+        }
+    )
+    return metrics
 
 
 def run_metrics(
@@ -118,6 +212,8 @@ def simulate(
     assessed = np.zeros(steps + 1)
     alert = np.zeros(steps + 1)
     solve = np.full(steps + 1, np.nan)
+    distance_violation = np.full(steps + 1, np.nan)
+    vo_violation = np.full(steps + 1, np.nan)
     step_time = np.full(steps + 1, np.nan)
     modes: list[str] = []
     fallbacks = 0
@@ -135,6 +231,8 @@ def simulate(
         step_time[i] = decision.step_time_s
         if decision.control is not None:
             solve[i] = decision.control.solve_time_s
+            distance_violation[i] = decision.control.distance_violation_m
+            vo_violation[i] = decision.control.vo_violation_mps
             fallbacks = decision.control.fallbacks
         if i < steps:
             own[i + 1] = step_state(own[i], decision.accel, model, process_rng)
@@ -151,6 +249,24 @@ def simulate(
         settings.collision_distance_m,
     )
     metrics["avoid_steps"] = sum(m == "avoid" for m in modes)
+    tdc = settings.monitor.tdc
+    metrics.update(
+        event_metrics(
+            t,
+            own,
+            encounter.intruder_positions,
+            nominal,
+            alert,
+            p_total,
+            assessed,
+            distance_violation,
+            vo_violation,
+            settings.collision_distance_m,
+            encounter.unmitigated_cpa_s,
+            tdc.joint_steps * predictor.step_s,
+            tdc.steps_needed * predictor.step_s,
+        )
+    )
     return RunRecord(
         t,
         own,
@@ -165,6 +281,8 @@ def simulate(
         step_time,
         fallbacks,
         metrics,
+        distance_violation,
+        vo_violation,
     )
 
 

@@ -12,8 +12,16 @@ from typing import Any
 
 import numpy as np
 
-from muas.control import AvoidanceSettings, UavModel, make_controller
+from muas.control import (
+    AvoidanceSettings,
+    Controller,
+    RiskMpcController,
+    RiskMpcSettings,
+    UavModel,
+    make_controller,
+)
 from muas.prediction.base import Predictor
+from muas.risk.tdc import Rule
 from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
 from muas.simulation.methods import Method
 
@@ -32,6 +40,12 @@ class SimulationSettings:
     run's noise and method."""
     long_horizon: int = 40
     """Horizon of ``mpc-long`` (4 s), steps."""
+    risk_mpc: RiskMpcSettings = field(default_factory=RiskMpcSettings)
+    """How ``risk-mpc`` plans over the forecast (chance-constraint δ, right of way)."""
+    risk_mpc_rule: Rule = "time-aligned"
+    """TDC conflict rule of ``risk-mpc``'s risk estimate: the calibrated time-aligned
+    rule (docs/risk.md). The paper's methods keep ``monitor.tdc.rule`` (any-pair), so
+    that Table 3 stays the paper's reading."""
 
 
 def build_monitor(
@@ -45,17 +59,22 @@ def build_monitor(
     solver: str = "osqp",
 ) -> SafetyMonitor:
     """The one place that wires a method's parts into a :class:`SafetyMonitor`: the
-    controller (with the longer horizon for ``mpc-long``), the monitor settings for this
-    noise level and VO activation, and the default trackers, estimator and alerting."""
+    controller (with the longer horizon for ``mpc-long``; the two-layer planner for
+    ``risk-mpc``, whose risk estimate uses ``risk_mpc_rule``), the monitor settings for
+    this noise level and VO activation, and the default trackers, estimator and alerting."""
     settings = settings or SimulationSettings()
-    controller = None
-    if method.controller is not None:
-        if method.long_horizon:
-            model = model.with_horizon(settings.long_horizon)
-        controller = make_controller(method.controller, solver, model, settings.avoidance)
+    controller: Controller | None = None
     monitor_settings = replace(
         settings.monitor, noise_sigma_m=noise_sigma_m, vo_activation=method.activation
     )
+    if method.controller == "risk-mpc":
+        controller = RiskMpcController(model, solver, settings.avoidance, settings.risk_mpc)
+        tdc = replace(monitor_settings.tdc, rule=settings.risk_mpc_rule)
+        monitor_settings = replace(monitor_settings, tdc=tdc)
+    elif method.controller is not None:
+        if method.long_horizon:
+            model = model.with_horizon(settings.long_horizon)
+        controller = make_controller(method.controller, solver, model, settings.avoidance)
     return SafetyMonitor(model, path, predictor, controller, monitor_settings, rng)
 
 

@@ -1,0 +1,266 @@
+"""``risk-mpc``: avoidance planned over the predictor's horizon, tracked by the fast MPC.
+
+The alert comes up to 20 s before the closest approach, but MPC and VO-MPC
+look 2 s ahead at a point extrapolation of the intruder. ``risk-mpc`` acts on
+what the loop predicts, in two layers:
+
+1. **Strategic plan** (at each new forecast, 1 Hz): the same double-integrator
+   QP at the predictor's step (1 s) over its horizon (20 s). The intruder's
+   positions are the in-loop forecast (moved to start at the tracker's current
+   estimate); the separation row at step k is a chance constraint whose margin
+   grows with the forecast's spread: ‖p_A,k − p_B,k‖ ≥ d_min + z_(1−δ)·σ_k, with
+   σ_k the forecast's RMSE(t) (per axis) and δ = ``plan_delta``. The cost is the
+   UAV model's tracking cost to its nominal path, so the plan leaves the path
+   only as far and as long as the forecast requires, with horizontal and
+   vertical freedom within the preset's limits.
+2. **Tactical control** (every 0.1 s): VO-MPC over its 2 s horizon tracking the
+   strategic plan instead of the nominal path, with the tracker's short-term
+   intruder prediction, d_min and the Lemma-1 VO row — what the measured best
+   reactive method (``vo-mpc-alert``) does, now with a reference that already
+   avoids.
+
+**Right of way.** The manned aircraft has it: the UAV gives way. The side of the
+intruder the plan passes is chosen once per conflict, at the first plan, and
+kept (the later plans linearise about the shifted previous plan, which stays in
+the same homotopy class): behind a crossing intruder (on the side it comes
+from, −v̂_B), to the right in head-on and overtaking geometries (crossing angle
+within ``head_on_deg`` of 0° or 180°), where passing behind is not possible.
+Both layers are convex QPs (OSQP), or the same problems with IPOPT as the
+reference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.stats import norm
+
+from muas.control.base import (
+    AvoidanceSettings,
+    ControlProblem,
+    ControlResult,
+    IntruderForecast,
+    PlanningController,
+)
+from muas.control.geometry import right_of
+from muas.control.model import UavModel
+from muas.errors import MuasInputError
+from muas.types import FloatArray
+
+
+@dataclass(frozen=True)
+class RiskMpcSettings:
+    """How ``risk-mpc`` plans over the forecast."""
+
+    plan_delta: float = 0.05
+    """Per-step probability allowed that the intruder is farther off its forecast,
+    across the separation normal, than the margin covers (margin z_(1−δ)·σ_k)."""
+    head_on_deg: float = 30.0
+    """Geometries within this of head-on (or of same-direction) pass to the right;
+    all others pass behind the intruder."""
+    max_margin_m: float = 60.0
+    """Cap on the chance-constraint margin, m: a forecast spread of hundreds of metres
+    20 s ahead would otherwise push the plan far off its path for an event that the
+    next forecasts (1 s later, nearer and tighter) will resolve."""
+    plan_separation_m: float = 160.0
+    """Separation the strategic plan keeps from the forecast path, m (before the margin;
+    at least d_min). 160 m is past the NMAC volume's 500 ft (152.4 m): the plan aims to
+    stay out of an NMAC, the tactical layer still keeps d_min against the tracker."""
+    tactical_vo: bool = True
+    """The tactical layer is VO-MPC (True) or plain MPC (False)."""
+
+    def __post_init__(self) -> None:
+        if not 0 < self.plan_delta < 0.5:
+            raise MuasInputError(f"risk-mpc plan_delta must be in (0, 0.5), got {self.plan_delta}")
+        if not 0 <= self.head_on_deg < 90:
+            raise MuasInputError(f"risk-mpc head_on_deg must be in [0, 90), got {self.head_on_deg}")
+        if not self.plan_separation_m >= 0:
+            raise MuasInputError(
+                f"risk-mpc plan_separation_m must be >= 0, got {self.plan_separation_m}"
+            )
+        if not self.max_margin_m >= 0:
+            raise MuasInputError(f"risk-mpc max_margin_m must be >= 0, got {self.max_margin_m}")
+
+
+def _interpolate(times: FloatArray, values: FloatArray, query: FloatArray) -> FloatArray:
+    """Values (K, D) at times (K,) linearly interpolated at ``query`` (Q,); beyond the
+    last time, the last segment continues."""
+    out = np.empty((len(query), values.shape[1]))
+    for i in range(values.shape[1]):
+        out[:, i] = np.interp(query, times, values[:, i])
+    beyond = query > times[-1]
+    if beyond.any():
+        slope = (values[-1] - values[-2]) / (times[-1] - times[-2])
+        out[beyond] = values[-1] + (query[beyond] - times[-1])[:, None] * slope
+    return out
+
+
+def give_way_side(
+    own_velocity: FloatArray, intruder_velocity: FloatArray, head_on_deg: float
+) -> FloatArray:
+    """Unit horizontal direction (3,) the UAV keeps from the intruder at the closest approach.
+
+    Behind a crossing intruder (−v̂_B); to the right of the UAV's track when the
+    crossing angle is within ``head_on_deg`` of head-on or of same-direction.
+    """
+    a = np.array([own_velocity[0], own_velocity[1], 0.0])
+    b = np.array([intruder_velocity[0], intruder_velocity[1], 0.0])
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na < 1e-6 or nb < 1e-6:
+        side: FloatArray = right_of(a if na >= 1e-6 else np.array([1.0, 0.0, 0.0]))
+        return side
+    angle = math.degrees(math.acos(float(np.clip(a @ b / (na * nb), -1.0, 1.0))))
+    if angle < head_on_deg or angle > 180.0 - head_on_deg:
+        side = right_of(a)
+        return side
+    behind: FloatArray = -b / nb
+    return behind
+
+
+def make_planning_controller(
+    method: str, solver: str, model: UavModel, settings: AvoidanceSettings
+) -> PlanningController:
+    # Imported here: muas.control's factory imports this module.
+    from muas.control import make_planning_controller as make
+
+    return make(method, solver, model, settings)
+
+
+class RiskMpcController:
+    """Strategic plan over the forecast + tactical VO-MPC; implements :class:`Controller`."""
+
+    uses_forecast = True
+    """The monitor passes its latest intruder forecast in each problem."""
+
+    def __init__(
+        self,
+        model: UavModel,
+        solver: str = "osqp",
+        settings: AvoidanceSettings | None = None,
+        risk: RiskMpcSettings | None = None,
+    ) -> None:
+        self._model = model
+        self.solver = solver
+        self.settings = settings or AvoidanceSettings()
+        self.risk = risk or RiskMpcSettings()
+        self._tactical = make_planning_controller(
+            "vo-mpc" if self.risk.tactical_vo else "mpc", solver, model, self.settings
+        )
+        self._planners: dict[tuple[float, int], PlanningController] = {}
+        self._force_failure = False
+        self._z = float(norm.ppf(1.0 - self.risk.plan_delta))
+        self.reset()
+
+    @property
+    def name(self) -> str:
+        return f"risk-mpc/{self.solver}"
+
+    @property
+    def model(self) -> UavModel:
+        return self._model
+
+    @property
+    def force_failure(self) -> bool:
+        """Testing hook: treat every solve of both layers as failed."""
+        return self._force_failure
+
+    @force_failure.setter
+    def force_failure(self, value: bool) -> None:
+        self._force_failure = value
+        self._tactical.force_failure = value
+        for planner in self._planners.values():
+            planner.force_failure = value
+
+    def reset(self) -> None:
+        self._tactical.reset()
+        for planner in self._planners.values():
+            planner.reset()
+        self._plan_times: FloatArray | None = None
+        """(H+1,) times of the plan's states, s from when it was made."""
+        self._plan: FloatArray | None = None
+        """(H+1, 6) the strategic plan's states."""
+        self._plan_age_s = 0.0
+        self._last_forecast_age = math.inf
+        self._side: FloatArray | None = None
+        self.plans = 0
+        """Strategic plans made since the last reset."""
+        self.plan_fallbacks = 0
+        """Strategic plans that fell back (shifted or escape)."""
+
+    def _planner(self, step_s: float, horizon: int) -> PlanningController:
+        key = (step_s, horizon)
+        if key not in self._planners:
+            model = replace(self._model, dt_s=step_s, horizon=horizon)
+            planner = make_planning_controller("mpc", self.solver, model, self.settings)
+            planner.force_failure = self._force_failure
+            self._planners[key] = planner
+        return self._planners[key]
+
+    def _replan(self, problem: ControlProblem, forecast: IntruderForecast) -> None:
+        assert problem.intruder_positions is not None
+        h = len(forecast.positions) - 1
+        step = forecast.step_s
+        offsets: FloatArray = np.arange(h + 1, dtype=np.float64) * step
+        made = offsets  # forecast times after it was made
+        query = forecast.age_s + offsets
+        intruder = _interpolate(made, forecast.positions, query)
+        # Start at the tracker's current estimate (the forecast is up to 1 s old).
+        intruder = intruder + (problem.intruder_positions[0] - intruder[0])
+        spread = np.interp(query, made, forecast.spread_m)
+        extra = max(self.risk.plan_separation_m - self.settings.d_min_m, 0.0)
+        margin = extra + np.minimum(self._z * spread[1:], self.risk.max_margin_m)
+        reference = forecast.reference
+        planner = self._planner(step, h)
+        if self._plan is None or self._plan_times is None:
+            guess = reference[1:, :3]
+        else:
+            guess = _interpolate(self._plan_times, self._plan, self._plan_age_s + offsets)[1:, :3]
+        if self._side is None:
+            # The side is chosen once per conflict, at its first plan (hysteresis by design).
+            distance = np.linalg.norm(reference[:, :3] - intruder, axis=1)
+            k = int(np.argmin(distance))
+            k = min(max(k, 1), h - 1)
+            intruder_velocity = (intruder[k + 1] - intruder[k - 1]) / (2 * step)
+            self._side = give_way_side(reference[k, 3:], intruder_velocity, self.risk.head_on_deg)
+        # Normals: from the intruder to the guess, biased to the chosen side by the
+        # separation needed, so that near the closest approach they point to that side.
+        need = self.settings.d_min_m + margin
+        direction = guess - intruder[1:] + self._side * need[:, None]
+        normals = direction / np.maximum(np.linalg.norm(direction, axis=1), 1e-9)[:, None]
+        result = planner.solve(
+            ControlProblem(
+                problem.state,
+                reference,
+                intruder,
+                problem.velocity_covariance,
+                False,
+                separation_margin_m=margin,
+                separation_normals=normals,
+            )
+        )
+        self.plans += 1
+        self.plan_fallbacks += int(result.fallback)
+        self._plan = result.plan_states
+        self._plan_times = offsets
+        self._plan_age_s = 0.0
+
+    def solve(self, problem: ControlProblem) -> ControlResult:
+        problem.check(self._model.horizon)
+        forecast = problem.forecast
+        if forecast is not None and problem.intruder_positions is not None:
+            fresh = forecast.age_s < self._last_forecast_age - 1e-9
+            self._last_forecast_age = forecast.age_s
+            if fresh or self._plan is None:
+                self._replan(problem, forecast)
+        tactical = replace(
+            problem, forecast=None, separation_margin_m=None, separation_normals=None
+        )
+        if self._plan is not None and self._plan_times is not None:
+            n, dt = self._model.horizon, self._model.dt_s
+            query: FloatArray = self._plan_age_s + np.arange(n + 1, dtype=np.float64) * dt
+            reference = _interpolate(self._plan_times, self._plan, query)
+            tactical = replace(tactical, reference=reference)
+        self._plan_age_s += self._model.dt_s
+        return self._tactical.solve(tactical)

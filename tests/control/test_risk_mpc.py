@@ -1,0 +1,118 @@
+"""risk-mpc: the strategic plan over the forecast, the right of way, the contract."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from muas.control import DEFAULT, ControlProblem, IntruderForecast, make_controller
+from muas.control.risk_mpc import RiskMpcController, RiskMpcSettings, give_way_side
+from muas.errors import MuasInputError
+from muas.prediction.priors import physical_predictor
+from muas.simulation import Encounter, parse_method, simulate
+
+
+def _reference(position: np.ndarray, velocity: np.ndarray, dt: float, n: int) -> np.ndarray:
+    t = np.arange(n + 1) * dt
+    return np.column_stack([position + t[:, None] * velocity, np.tile(velocity, (n + 1, 1))])
+
+
+def test_give_way_side_is_behind_a_crossing_intruder_and_right_head_on() -> None:
+    own = np.array([20.0, 0.0, 0.0])
+    crossing = np.array([0.0, 50.0, 0.0])  # from the south, heading north
+    np.testing.assert_allclose(give_way_side(own, crossing, 30.0), [0.0, -1.0, 0.0])
+    head_on = np.array([-50.0, 2.0, 0.0])
+    np.testing.assert_allclose(give_way_side(own, head_on, 30.0), [0.0, -1.0, 0.0])  # right of east
+    overtaking = np.array([60.0, 1.0, 0.0])
+    np.testing.assert_allclose(give_way_side(own, overtaking, 30.0), [0.0, -1.0, 0.0])
+    from_north = np.array([0.0, -50.0, 0.0])
+    np.testing.assert_allclose(give_way_side(own, from_north, 30.0), [0.0, 1.0, 0.0])
+
+
+def test_the_controller_honours_the_contract_and_plans_from_the_forecast() -> None:
+    model = DEFAULT
+    controller = make_controller("risk-mpc", "osqp", model)
+    assert isinstance(controller, RiskMpcController)
+    assert controller.name == "risk-mpc/osqp"
+    state = np.array([0.0, 0.0, 300.0, 20.0, 0.0, 0.0])
+    reference = _reference(state[:3], state[3:], model.dt_s, model.horizon)
+    # No intruder, no forecast: it tracks its reference like MPC.
+    result = controller.solve(ControlProblem(state, reference))
+    assert result.status == "optimal"
+    assert controller.plans == 0
+    # A crossing intruder 10 s away, forecast over 20 s at 1 s with a growing spread.
+    offsets = np.arange(21) * 1.0
+    intruder = np.array([200.0, -500.0, 300.0]) + offsets[:, None] * np.array([0.0, 50.0, 0.0])
+    forecast = IntruderForecast(
+        age_s=0.0,
+        step_s=1.0,
+        positions=intruder,
+        spread_m=2.0 * offsets,
+        reference=_reference(state[:3], state[3:], 1.0, 20),
+    )
+    near = intruder[0] + np.arange(model.horizon + 1)[:, None] * model.dt_s * np.array([0, 50, 0])
+    problem = ControlProblem(state, reference, near, np.eye(3) * 0.01, True, forecast=forecast)
+    result = controller.solve(problem)
+    assert controller.plans == 1
+    assert result.status == "optimal"
+    assert math.isfinite(result.min_planned_distance_m)
+    # The same forecast a step later (older) is not planned again; a fresh one is.
+    controller.solve(
+        ControlProblem(
+            state,
+            reference,
+            near,
+            np.eye(3) * 0.01,
+            True,
+            forecast=IntruderForecast(0.1, 1.0, intruder, 2.0 * offsets, forecast.reference),
+        )
+    )
+    assert controller.plans == 1
+    controller.solve(problem)
+    assert controller.plans == 2
+    # Solver trouble never raises; reset forgets the plan.
+    controller.force_failure = True
+    failed = controller.solve(problem)
+    assert failed.fallback
+    controller.reset()
+    controller.force_failure = False
+    assert controller.plans == 0
+    bad = IntruderForecast(0.0, 1.0, intruder, 2.0 * offsets[:-1], forecast.reference)
+    with pytest.raises(MuasInputError, match="spread_m"):
+        controller.solve(ControlProblem(state, reference, near, forecast=bad))
+
+
+def _crossing(speed: float = 50.0, duration_s: float = 45.0) -> Encounter:
+    # UAV east at 20 m/s; intruder from the south heading north, meeting at t = 30 s.
+    steps = round(duration_s / 0.1)
+    t = np.arange(steps + 1) * 0.1
+    meet = np.array([600.0, 0.0, 300.0])
+    intruder = meet + (t - 30.0)[:, None] * np.array([0.0, speed, 0.0])
+    return Encounter(
+        "crossing", np.array([0.0, 0.0, 300.0]), np.array([20.0, 0.0, 0.0]), intruder, 0.1
+    )
+
+
+def test_risk_mpc_gives_way_behind_a_crossing_aircraft_and_early() -> None:
+    encounter = _crossing()
+    ctr = physical_predictor("ctr")
+    run = simulate(encounter, parse_method("risk-mpc"), ctr, 0.5, 0)
+    gap = run.own[:, :3] - run.intruder
+    i = int(np.argmin(np.linalg.norm(gap, axis=1)))
+    assert run.metrics["min_distance_3d_m"] >= 25.0
+    # At the closest approach the UAV is behind the intruder (the side it came from).
+    assert gap[i, 1] < -20.0
+    # It acted on the forecast: 5 s before the closest approach it is already off its path.
+    before = i - 50
+    assert np.linalg.norm(run.own[before, :3] - run.nominal[before]) > 10.0
+    reactive = simulate(encounter, parse_method("vo-mpc-alert"), ctr, 0.5, 0)
+    assert reactive.metrics["min_distance_3d_m"] < run.metrics["min_distance_3d_m"]
+
+
+def test_settings_are_checked() -> None:
+    with pytest.raises(MuasInputError, match="plan_delta"):
+        RiskMpcSettings(plan_delta=0.7)
+    with pytest.raises(MuasInputError, match="head_on_deg"):
+        RiskMpcSettings(head_on_deg=95.0)
