@@ -12,7 +12,9 @@ from scipy.stats import norm
 
 from muas.control import (
     DEFAULT,
+    METHODS,
     PAPER,
+    SOLVERS,
     AvoidanceSettings,
     Controller,
     ControlProblem,
@@ -32,7 +34,7 @@ from muas.control.scenarios import FlownEncounter, KinematicIntruder, fly, stand
 from muas.errors import MuasInputError
 from muas.safety.tracking import KalmanTracker
 
-ALL = [(m, s) for m in ("mpc", "vo-mpc") for s in ("osqp", "ipopt")]
+ALL = [(m, s) for m in METHODS for s in SOLVERS]
 ENCOUNTERS = ("head-on", "crossing", "overtaking", "turning")
 D_MIN = AvoidanceSettings().d_min_m
 
@@ -312,8 +314,9 @@ def test_vo_side_memory_keeps_one_side_through_noise_where_the_lean_rule_flips()
     assert len(sides) == 100
     assert _flips(sides) == 0
     assert memory.flips == 0
-    # One side throughout: every step's side within 90° of the first.
-    assert min(float(side @ sides[0]) for side in sides) > 0
+    # One side throughout, the right of the line of sight (−y, flying east): no
+    # lean to tell from the noise, so it gives way to the right.
+    assert min(float(side @ [0.0, -1.0, 0.0]) for side in sides) > 0.9
 
 
 def test_vo_side_memory_flips_only_on_a_clear_and_lasting_lean() -> None:
@@ -324,7 +327,11 @@ def test_vo_side_memory_flips_only_on_a_clear_and_lasting_lean() -> None:
     def lean(lateral_y: float) -> np.ndarray:
         return memory.leans(r, np.tile([50.0, lateral_y, 0.0], (3, 1)))[0]
 
-    assert lean(-3.0) @ [0.0, -1.0, 0.0] == pytest.approx(1.0)  # first choice: the lean
+    # First choice: a lean under 0.1 · 50 m/s is noise, give way to the right (−y here) ...
+    assert lean(2.0)[1] == pytest.approx(-1.0)
+    memory.reset()
+    # ... a clear lean is kept.
+    assert lean(-8.0)[1] == pytest.approx(-1.0)
     # Clearly on the other side (6 m/s > 0.1 · 50 m/s) for 4 steps: kept ...
     for _ in range(4):
         assert lean(6.0)[1] == pytest.approx(-1.0)
@@ -343,7 +350,7 @@ def test_vo_side_memory_flips_only_on_a_clear_and_lasting_lean() -> None:
     memory.reset()
     assert memory.side is None
     assert memory.flips == 0
-    assert lean(-3.0)[1] == pytest.approx(-1.0)
+    assert lean(8.0)[1] == pytest.approx(1.0)
 
 
 def test_vo_side_memory_is_forgotten_once_the_conflict_is_over() -> None:

@@ -16,7 +16,7 @@ import math
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from muas.control.geometry import right_of
 from muas.control.model import CONTROL_SIZE, STATE_SIZE, UavModel, saturate_control, transition
 from muas.errors import MuasError, MuasInputError
 from muas.types import FloatArray
+
+if TYPE_CHECKING:  # linearise imports this module
+    from muas.control.linearise import VoSideMemory
 
 log = logging.getLogger(__name__)
 
@@ -272,6 +275,8 @@ class PlanningController(ABC):
         self.force_failure = False
         """Testing hook: treat every solve as failed (exercises the fallbacks)."""
         self.last_violation = (0.0, 0.0)
+        self.side_memory: VoSideMemory | None = None
+        """The VO side kept per conflict (hysteresis); None: the paper's per-step lean."""
         self._phi, self._gamma = prediction_matrices(model, model.horizon)
 
     @property
@@ -287,6 +292,8 @@ class PlanningController(ABC):
         self._plan_controls = None
         self._plan_age = 0
         self._fallbacks = 0
+        if self.side_memory is not None:
+            self.side_memory.reset()
 
     def guess(self, state: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The previous plan shifted by one step (last control repeated), else hold velocity."""

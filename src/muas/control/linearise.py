@@ -35,8 +35,9 @@ class VoSideSettings:
     of sight; a lean "clearly" on one side exceeds ``flip_ratio`` times the
     relative speed, i.e. the relative velocity points more than
     asin(``flip_ratio``) off the line of sight (0.1: 5.7°; at a 70 m/s
-    closure, 7 m/s of lean, about five times the lean that the trackers'
-    velocity noise gives at σ = 2 m).
+    closure 7 m/s of lean, where the trackers' velocity noise at σ = 2 m
+    gives a lean of median 1.6 m/s, 95th percentile 4.3 m/s, measured
+    head-on with no true lean).
     """
 
     flip_ratio: float = 0.1

@@ -139,7 +139,9 @@ class IpoptController(PlanningController):
         n = self._n
         local, guess, origin = localise(problem, guess_states)
         state, reference = local.state, local.reference
-        rows = constraint_rows(local, guess, self._model, self.settings, self.vo)
+        rows = constraint_rows(
+            local, guess, self._model, self.settings, self.vo, side_memory=self.side_memory
+        )
         rows, rhs = chosen_separation(rows, local, problem, self.settings)
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
         lbx, ubx = self._lbx.copy(), self._ubx.copy()

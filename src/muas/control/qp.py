@@ -233,7 +233,9 @@ class OsqpController(PlanningController):
         n = self._n
         local, guess, origin = localise(problem, guess_states)
         state, reference = local.state, local.reference
-        rows = constraint_rows(local, guess, self._model, self.settings, self.vo)
+        rows = constraint_rows(
+            local, guess, self._model, self.settings, self.vo, side_memory=self.side_memory
+        )
         rows, rhs = chosen_separation(rows, local, problem, self.settings)
 
         q = self._q_base.copy()

@@ -32,7 +32,7 @@ reference.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.stats import norm
@@ -45,6 +45,7 @@ from muas.control.base import (
     PlanningController,
 )
 from muas.control.geometry import right_of
+from muas.control.linearise import VoSideMemory, VoSideSettings
 from muas.control.model import UavModel
 from muas.errors import MuasInputError
 from muas.types import FloatArray
@@ -70,6 +71,8 @@ class RiskMpcSettings:
     stay out of an NMAC, the tactical layer still keeps d_min against the tracker."""
     tactical_vo: bool = True
     """The tactical layer is VO-MPC (True) or plain MPC (False)."""
+    vo_side: VoSideSettings = field(default_factory=VoSideSettings)
+    """When the tactical VO side, kept per conflict, may flip (hysteresis)."""
 
     def __post_init__(self) -> None:
         if not 0 < self.plan_delta < 0.5:
@@ -148,6 +151,8 @@ class RiskMpcController:
         self._tactical = make_planning_controller(
             "vo-mpc" if self.risk.tactical_vo else "mpc", solver, model, self.settings
         )
+        # The VO side is kept per conflict (hysteresis), as the strategic side is.
+        self._tactical.side_memory = VoSideMemory(self.risk.vo_side)
         self._planners: dict[tuple[float, int], PlanningController] = {}
         self._force_failure = False
         self._z = float(norm.ppf(1.0 - self.risk.plan_delta))

@@ -13,7 +13,13 @@ alerting rule (:mod:`muas.safety.alerting`). Nothing here knows the truth or
 the simulator (:mod:`muas.simulation` drives the monitor as a flight stack would).
 """
 
-from muas.safety.alerting import AlertRule, ThresholdAlert
+from muas.safety.alerting import (
+    AlertFilterSettings,
+    AlertRule,
+    FilteredAlert,
+    ThresholdAlert,
+    make_alert_rule,
+)
 from muas.safety.monitor import NOISE_SIGMA_M, Decision, MonitorSettings, SafetyMonitor
 from muas.safety.paths import NominalPath, StraightPath, WaypointRoute
 from muas.safety.tracking import (
@@ -26,8 +32,10 @@ from muas.safety.tracking import (
 
 __all__ = [
     "NOISE_SIGMA_M",
+    "AlertFilterSettings",
     "AlertRule",
     "Decision",
+    "FilteredAlert",
     "KalmanTracker",
     "MonitorSettings",
     "NominalPath",
@@ -38,5 +46,6 @@ __all__ = [
     "TrackerFactory",
     "WaypointRoute",
     "kalman_trackers",
+    "make_alert_rule",
     "turn_extrapolation",
 ]

@@ -21,8 +21,9 @@ from muas.control import (
     make_controller,
 )
 from muas.prediction.base import Predictor
-from muas.risk.tdc import Rule
+from muas.risk.tdc import Joint, Rule
 from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
+from muas.safety.alerting import AlertFilterSettings, AlertRule, make_alert_rule
 from muas.simulation.methods import Method
 
 
@@ -46,6 +47,12 @@ class SimulationSettings:
     """TDC conflict rule of ``risk-mpc``'s risk estimate: the calibrated time-aligned
     rule (docs/risk.md). The paper's methods keep ``monitor.tdc.rule`` (any-pair), so
     that Table 3 stays the paper's reading."""
+    risk_mpc_joint: Joint = "event"
+    """How ``risk-mpc``'s P_total over the next k steps is computed: one event over the
+    same Monte Carlo trials (the paper's methods keep the paper's product)."""
+    risk_mpc_alert: AlertFilterSettings = field(default_factory=AlertFilterSettings)
+    """``risk-mpc``'s alert filter (persistence 2 of 3, hysteresis 0.1 / 0.05, clear
+    after 3 s); the paper's methods keep the plain threshold."""
 
 
 def build_monitor(
@@ -67,15 +74,21 @@ def build_monitor(
     monitor_settings = replace(
         settings.monitor, noise_sigma_m=noise_sigma_m, vo_activation=method.activation
     )
+    alerting: AlertRule | None = None
     if method.controller == "risk-mpc":
         controller = RiskMpcController(model, solver, settings.avoidance, settings.risk_mpc)
-        tdc = replace(monitor_settings.tdc, rule=settings.risk_mpc_rule)
+        tdc = replace(
+            monitor_settings.tdc, rule=settings.risk_mpc_rule, joint=settings.risk_mpc_joint
+        )
         monitor_settings = replace(monitor_settings, tdc=tdc)
+        alerting = make_alert_rule(settings.risk_mpc_alert)
     elif method.controller is not None:
         if method.long_horizon:
             model = model.with_horizon(settings.long_horizon)
         controller = make_controller(method.controller, solver, model, settings.avoidance)
-    return SafetyMonitor(model, path, predictor, controller, monitor_settings, rng)
+    return SafetyMonitor(
+        model, path, predictor, controller, monitor_settings, rng, alerting=alerting
+    )
 
 
 def with_tdc(settings: SimulationSettings, **changes: Any) -> SimulationSettings:
