@@ -48,8 +48,9 @@ class Method:
     @property
     def controller(self) -> str | None:
         """The controller (``mpc``, ``vo-mpc`` or ``risk-mpc``), None for ``none``."""
-        if self.base in ("none", "risk-mpc"):
-            return None if self.base == "none" else "risk-mpc"
+        controllers = {"none": None, "risk-mpc": "risk-mpc"}
+        if self.base in controllers:
+            return controllers[self.base]
         return "vo-mpc" if "vo" in self.base else "mpc"
 
     @property
