@@ -26,6 +26,7 @@ from muas.prediction.pipeline import TrainingPlan, train_settings
 from muas.prediction.representation import TrackAligned
 from muas.prediction.training import train_network
 from muas.risk import TdcEstimator, TdcSettings
+from muas.types import FloatArray
 
 
 def synthetic_state_vectors(n_rows: int, seed: int = 0) -> pd.DataFrame:
@@ -258,6 +259,52 @@ def _simulation_step(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
     }
 
 
+def _risk_mpc_case(encounter_name: str) -> BenchCase:
+    """``risk-mpc``'s decision time in the closed loop (its strategic plans need the
+    monitor's forecasts, which the controllers' own test bench does not make)."""
+
+    def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+        from muas.control.scenarios import standard_encounter
+        from muas.prediction.priors import physical_predictor
+        from muas.simulation import Encounter, parse_method, simulate
+
+        scenario = standard_encounter(encounter_name, time_to_cpa_s=20.0)
+        steps = round((scenario.duration_s + 12.0) / 0.1)
+        t = np.arange(steps + 1, dtype=np.float64) * 0.1
+        encounter = Encounter(
+            encounter_name,
+            scenario.own_position,
+            scenario.own_velocity,
+            scenario.intruder.positions(t),
+            0.1,
+        )
+        predictor = physical_predictor("ctr")
+        method = parse_method("risk-mpc")
+
+        def operation() -> object:
+            record = simulate(encounter, method, predictor, 1.0, 0)
+            times: FloatArray = record.solve_time_s[np.isfinite(record.solve_time_s)]
+            return times
+
+        return operation, {
+            "preset": "default",
+            "encounter": encounter_name,
+            "noise_sigma_m": 1.0,
+            "predictor": "ctr",
+            "note": "per avoidance step: strategic replan (1 s x 20 s QP) when a forecast is "
+            "new, then the tactical VO-MPC",
+        }
+
+    return BenchCase(
+        f"control.risk-mpc.osqp.{encounter_name}",
+        setup,
+        repeats=2,
+        quick_repeats=1,
+        warmup=0,
+        self_timed=True,
+    )
+
+
 def _simulation_campaign(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
     from muas.simulation import CampaignSettings, run_campaign
 
@@ -306,6 +353,7 @@ def all_cases() -> list[BenchCase]:
             for solver in ("osqp", "ipopt")
             for encounter in ("head-on", "crossing")
         ],
+        *[_risk_mpc_case(encounter) for encounter in ("head-on", "crossing")],
         BenchCase(
             "simulation.step",
             _simulation_step,

@@ -259,23 +259,31 @@ class OsqpController(PlanningController):
         warm = np.zeros(self._n_var)
         warm[: 3 * n] = guess_controls.ravel()
         warm[3 * n : 9 * n] = guess[1:].ravel()
+        x, status, iterations, ok = self._solve_qp(q, lower, upper, values[self._ids], warm)
+        if not ok or x is None:
+            return guess_states, guess_controls, status, iterations, False
+        z = np.asarray(x)
+        controls = z[: 3 * n].reshape(n, 3)
+        states = np.vstack([state, z[3 * n : 9 * n].reshape(n, 6)])
+        self.last_violation = rows.violation(states)
+        return states + origin, controls, "solved", iterations, True
+
+    def _solve_qp(
+        self,
+        q: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        a_values: FloatArray,
+        warm: FloatArray,
+    ) -> tuple[FloatArray | None, str, int, bool]:
+        """Solve min ½zᵀPz + qᵀz, l ≤ Az ≤ u with this step's data (A's CSC values in
+        ``a_values``); returns (z or None, the solver's status, iterations, solved)."""
         try:
-            self._solver.update(q=q, l=lower, u=upper, Ax=values[self._ids])
+            self._solver.update(q=q, l=lower, u=upper, Ax=a_values)
             self._solver.warm_start(x=warm)
             result = self._solver.solve(raise_error=False)
         except ValueError as error:  # OSQP refuses data it cannot use (non-finite, ...)
             raise SolverFailure(f"OSQP: {error}") from error
         ok = result.info.status_val == _SOLVED
-        if not ok:
-            return (
-                guess_states,
-                guess_controls,
-                str(result.info.status),
-                int(result.info.iter),
-                False,
-            )
-        z = np.asarray(result.x)
-        controls = z[: 3 * n].reshape(n, 3)
-        states = np.vstack([state, z[3 * n : 9 * n].reshape(n, 6)])
-        self.last_violation = rows.violation(states)
-        return states + origin, controls, "solved", int(result.info.iter), True
+        status = "solved" if ok else str(result.info.status)
+        return (np.asarray(result.x) if ok else None), status, int(result.info.iter), ok

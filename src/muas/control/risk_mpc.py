@@ -32,6 +32,7 @@ reference.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -47,6 +48,7 @@ from muas.control.base import (
 from muas.control.geometry import right_of
 from muas.control.linearise import VoSideMemory, VoSideSettings
 from muas.control.model import UavModel
+from muas.control.qp_clarabel import ClarabelController
 from muas.errors import MuasInputError
 from muas.types import FloatArray
 
@@ -199,6 +201,10 @@ class RiskMpcController:
         if key not in self._planners:
             model = replace(self._model, dt_s=step_s, horizon=horizon)
             planner = make_planning_controller("mpc", self.solver, model, self.settings)
+            if self.solver == "osqp":
+                # The strategic QP is the same problem solved by an interior-point method:
+                # OSQP's ADMM hit its iteration limit on it (qp_clarabel.py).
+                planner = ClarabelController(model, self.settings, vo=False)
             planner.force_failure = self._force_failure
             self._planners[key] = planner
         return self._planners[key]
@@ -247,11 +253,15 @@ class RiskMpcController:
         )
         self.plans += 1
         self.plan_fallbacks += int(result.fallback)
+        if result.status == "escape":
+            return  # no plan to follow: keep the previous one (or the nominal path)
         self._plan = result.plan_states
         self._plan_times = offsets
         self._plan_age_s = 0.0
 
     def solve(self, problem: ControlProblem) -> ControlResult:
+        """The tactical control; ``solve_time_s`` includes a strategic replan made in it."""
+        started = time.perf_counter()
         problem.check(self._model.horizon)
         forecast = problem.forecast
         if forecast is not None and problem.intruder_positions is not None:
@@ -268,4 +278,5 @@ class RiskMpcController:
             reference = _interpolate(self._plan_times, self._plan, query)
             tactical = replace(tactical, reference=reference)
         self._plan_age_s += self._model.dt_s
-        return self._tactical.solve(tactical)
+        result = self._tactical.solve(tactical)
+        return replace(result, solve_time_s=time.perf_counter() - started)
