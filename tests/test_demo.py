@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import time
 from dataclasses import replace
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from plotly.offline import get_plotlyjs
 
 from muas.data import read_table
 from muas.pipeline import STAGES, DemoResult, DemoSettings, run_demo
@@ -31,7 +33,8 @@ CHROMIUM_FLAGS = (
     "--window-size=1280,2000",
 )
 
-SMALL = DemoSettings(per_class=3, epochs=2, encounters=2, trials=200, jobs=2)
+SMALL = DemoSettings(per_class=3, epochs=2, encounters=2, daa_encounters=2, trials=200, jobs=2)
+DAA_METHODS = ["none", "vo-mpc-alert", "risk-mpc"]
 
 
 @pytest.fixture(scope="module")
@@ -61,13 +64,26 @@ def test_demo_writes_every_stage(demo_run: tuple[DemoResult, list[str]]) -> None
     assert set(table3["method"]) == {"mpc", "vo-mpc"}
     assert sorted(set(table3["noise"])) == [0.5, 1.0, 2.0]
     assert (table3["n"] == 2).all()
+    daa = pd.read_csv(out / "daa" / "daa.csv")
+    assert list(daa["method"]) == DAA_METHODS
+    assert list(daa["noise"]) == [2.0] * 3
+    assert (daa["n"] + daa["failed_runs"] == 2).all()
+    assert (pd.read_csv(out / "daa" / "daa_convergence.csv")["method"] != "none").all()
+    assert "demo size: 2 encounters per method" in (out / "daa" / "daa.md").read_text()
     text = result.summary.read_text()
     assert "Table 2" in text
     assert "Table 3" in text
+    assert "## Detect and avoid (encounter-model suite" in text
+    assert sum(line.startswith("- σ = 2 m, ") for line in text.splitlines()) == 3
     page = result.report.read_text()
-    assert "<script src=" not in page  # self-contained: nothing to fetch
+    # Self-contained: nothing to fetch outside the inlined plotly.js (whose source
+    # quotes attribution links as strings).
+    rest = page.replace(get_plotlyjs(), "")
+    assert "<script src=" not in rest
+    assert re.search(r"(?:src|href)=[\"']?(?:https?:)?//", rest) is None
     assert 'id="table2"' in page
     assert 'id="table3"' in page
+    assert 'id="daa"' in page
 
 
 def test_a_rerun_reuses_finished_stages(demo_run: tuple[DemoResult, list[str]]) -> None:
@@ -111,12 +127,18 @@ def test_the_report_renders_in_headless_chromium(demo_run: tuple[DemoResult, lis
             if figures and rendered == figures:
                 break
             time.sleep(0.5)
-        assert figures >= 9
+        # samples, 5 predictions, cones, probability, avoidance, separation, convergence
+        assert figures == 1 + 5 + 2 + 2 + 1
         assert rendered == figures
         table2_rows = driver.execute_script("return document.querySelectorAll('#table2 tr').length")
         table3_rows = driver.execute_script("return document.querySelectorAll('#table3 tr').length")
         assert table2_rows == 1 + 6 * 3  # header + 5 classes and the average × 3 metrics
         assert table3_rows == 1 + 3 * 2  # header + 3 noise levels × 2 methods
+        daa_methods = driver.execute_script(
+            "return [...document.querySelectorAll('#daa tr')].slice(1)"
+            ".map(r => r.querySelectorAll('td')[1].textContent)"
+        )
+        assert daa_methods == DAA_METHODS  # one row per method
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
         driver.save_screenshot(str(ARTIFACTS / "report.png"))
         errors = [entry for entry in driver.get_log("browser") if entry["level"] == "SEVERE"]

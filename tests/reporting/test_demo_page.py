@@ -11,7 +11,7 @@ from muas.risk.tdc import Cones
 
 
 def _line(n: int, velocity: tuple[float, float, float]) -> np.ndarray:
-    return np.arange(n)[:, None] * np.asarray(velocity)
+    return np.asarray(np.arange(n)[:, None] * np.asarray(velocity), dtype=float)
 
 
 def _page() -> DemoPage:

@@ -90,3 +90,86 @@ def test_an_injected_tracker_factory_is_used_for_both_aircraft() -> None:
     assert all(t.started for t in made)
     monitor.reset()
     assert len(made) == 4  # a new encounter gets new trackers
+
+
+# -- missing measurements and a failing predictor -------------------------------------------
+
+from muas.prediction.base import Forecast  # noqa: E402
+from muas.safety import MonitorSettings  # noqa: E402
+from muas.safety.tracking import CHI2_GATE_3DOF  # noqa: E402
+
+
+class NanPredictor:
+    """The CTR predictor, with NaN forecasts while ``failing``."""
+
+    name, history, horizon, step_s = CTR.name, CTR.history, CTR.horizon, CTR.step_s
+
+    def __init__(self) -> None:
+        self.failing = False
+
+    def forecast(self, history: np.ndarray) -> Forecast:
+        result = CTR.forecast(history)
+        if self.failing:
+            return Forecast(np.full_like(result.mean, np.nan), result.rmse)
+        return result
+
+
+def _intruder(i: int, miss_m: float = 2.0) -> np.ndarray:
+    return np.array([1500.0 - 50.0 * 0.1 * i, miss_m, 300.0])
+
+
+def test_before_the_first_intruder_measurement_the_uav_flies_its_path() -> None:
+    monitor = SafetyMonitor(DEFAULT, PATH, CTR, make_controller("vo-mpc", "osqp", DEFAULT))
+    own = np.array([0.0, 0.0, 300.0])
+    quiet = [monitor.step(0.1 * i, own + np.array([2.0 * i, 0, 0]), None) for i in range(20)]
+    assert all(d.mode == "nominal" and not d.assessed and not d.alert for d in quiet)
+    assert all(np.isnan(d.intruder_estimate).all() for d in quiet)
+    decision = monitor.step(2.0, own + np.array([40.0, 0, 0]), _intruder(20))
+    np.testing.assert_allclose(decision.intruder_estimate[:3], _intruder(20))
+
+
+def test_missing_and_nan_intruder_measurements_coast_the_track() -> None:
+    monitor = SafetyMonitor(DEFAULT, PATH, CTR, None)
+    own = np.array([0.0, 0.0, 300.0])
+    for i in range(100):
+        monitor.step(0.1 * i, own + np.array([2.0 * i, 0, 0]), _intruder(i))
+    for i in range(100, 130):  # 3 s: nothing, then NaN
+        measurement = None if i < 115 else np.full(3, np.nan)
+        decision = monitor.step(0.1 * i, own + np.array([2.0 * i, 0, 0]), measurement)
+        assert np.all(np.isfinite(decision.intruder_estimate))
+    assert np.linalg.norm(decision.intruder_estimate[:3] - _intruder(129)) < 1.0
+    assert monitor.track_counts.coasted == 30
+    assert monitor.track_counts.nonfinite == 15
+
+
+def test_a_non_finite_forecast_raises_the_alert_and_is_counted() -> None:
+    predictor = NanPredictor()
+    monitor = SafetyMonitor(DEFAULT, PATH, predictor, None)
+    own = np.array([0.0, 0.0, 300.0])
+    # A miss of 3 km: no alert while the predictor works.
+    decisions = [
+        monitor.step(0.1 * i, own + np.array([2.0 * i, 0, 0]), _intruder(i, 3000.0))
+        for i in range(150)
+    ]
+    assert not any(d.alert for d in decisions)
+    last_p = decisions[-1].p_total
+    predictor.failing = True
+    failed = [
+        monitor.step(0.1 * i, own + np.array([2.0 * i, 0, 0]), _intruder(i, 3000.0))
+        for i in range(150, 180)
+    ]
+    assert all(d.alert for d in failed[1:])  # fail-safe: the alert is up
+    assert not any(d.assessed for d in failed)
+    assert all(d.p_total == last_p for d in failed)  # the last P is kept
+    assert monitor.nonfinite_forecasts == 3
+
+
+def test_the_intruder_tracker_takes_the_sensor_s_noise_and_gate() -> None:
+    paper = SafetyMonitor(DEFAULT, PATH, CTR, None)
+    assert paper._intruder.gate is None  # type: ignore[attr-defined]
+    settings = MonitorSettings(intruder_sigma_m=(37.8, 37.8, 23.0), innovation_gate=CHI2_GATE_3DOF)
+    monitor = SafetyMonitor(DEFAULT, PATH, CTR, None, settings)
+    tracker = monitor._intruder
+    assert tracker.gate == CHI2_GATE_3DOF  # type: ignore[attr-defined]
+    np.testing.assert_allclose(np.diag(tracker._r), [37.8**2, 37.8**2, 23.0**2])  # type: ignore[attr-defined]
+    assert monitor._own.gate is None  # type: ignore[attr-defined]

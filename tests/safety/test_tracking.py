@@ -78,3 +78,139 @@ def test_start_with_a_known_state(known_velocity: bool) -> None:
     assert tracker.started
     expected_var = 1.0 if known_velocity else 100.0**2
     assert tracker.velocity_covariance[0, 0] == pytest.approx(expected_var)
+
+
+# -- missing, delayed and gated measurements ------------------------------------------------
+
+from muas.safety.tracking import CHI2_GATE_3DOF  # noqa: E402
+
+VELOCITY = np.array([50.0, -10.0, 0.0])
+START = np.array([0.0, 0.0, 300.0])
+
+
+def _truth(t: float) -> np.ndarray:
+    return START + VELOCITY * t
+
+
+def test_the_tracker_coasts_through_a_5_s_gap_and_its_covariance_grows_then_shrinks() -> None:
+    rng = np.random.default_rng(11)
+    tracker = KalmanTracker(0.1, 2.0)
+    for k in range(200):  # 20 s of 10 Hz measurements
+        tracker.update(_truth(0.1 * k) + rng.normal(0.0, 2.0, 3))
+    settled = np.trace(tracker.covariance[:3, :3])
+    spreads = []
+    for _ in range(50):  # a 5 s gap: predict only
+        estimate = tracker.coast()
+        spreads.append(np.trace(tracker.covariance[:3, :3]))
+    assert np.all(np.diff(spreads) > 0)
+    assert spreads[-1] > 20 * settled
+    # The track is extrapolated through the gap, its error inside the filter's own 3σ.
+    assert np.linalg.norm(estimate[:3] - _truth(24.9)) < 3 * np.sqrt(spreads[-1])
+    assert tracker.counts.coasted == 50
+    after = []
+    for k in range(250, 280):
+        tracker.update(_truth(0.1 * k) + rng.normal(0.0, 2.0, 3))
+        after.append(np.trace(tracker.covariance[:3, :3]))
+    assert after[0] < spreads[-1] / 4
+    assert after[-1] < 2 * settled
+
+
+def test_a_nan_measurement_is_a_missing_one() -> None:
+    a, b = KalmanTracker(0.1, 1.0), KalmanTracker(0.1, 1.0)
+    for k in range(30):
+        a.update(_truth(0.1 * k))
+        b.update(_truth(0.1 * k))
+    np.testing.assert_array_equal(a.update(np.array([np.nan, 0.0, 0.0])), b.coast())
+    assert a.counts.nonfinite == 1
+    assert np.all(np.isfinite(a.state))
+
+
+def test_the_gate_rejects_a_300_m_outlier_and_accepts_normal_reports() -> None:
+    rng = np.random.default_rng(12)
+    tracker = KalmanTracker(0.1, 2.0, gate=CHI2_GATE_3DOF)
+    for k in range(300):
+        tracker.update(_truth(0.1 * k) + rng.normal(0.0, 2.0, 3))
+    assert tracker.counts.rejected == 0
+    assert tracker.counts.fused == 300
+    coasted = KalmanTracker(0.1, 2.0)
+    coasted.state, coasted.covariance, coasted.started = tracker.state, tracker.covariance, True
+    expected = coasted.coast()
+    estimate = tracker.update(_truth(30.0) + np.array([300.0, 0.0, 0.0]))
+    assert tracker.counts.rejected == 1
+    np.testing.assert_allclose(estimate, expected)
+    # Normal reports after it are fused again.
+    for k in range(301, 320):
+        tracker.update(_truth(0.1 * k) + rng.normal(0.0, 2.0, 3))
+    assert tracker.counts.rejected == 1
+    assert np.linalg.norm(tracker.state[:3] - _truth(31.9)) < 3.0
+
+
+def test_the_gate_with_adsb_noise_and_latency() -> None:
+    rng = np.random.default_rng(13)
+    sigmas = (37.8, 37.8, 23.0)
+    tracker = KalmanTracker(0.1, 2.0, measurement_sigmas_m=sigmas, gate=CHI2_GATE_3DOF)
+    for k in range(601):  # 60 s; a report every 1 s valid 0.8 s before it arrives
+        t = 0.1 * k
+        if k % 10 == 8:
+            tracker.update(_truth(t - 0.8) + rng.normal(0.0, sigmas), age_s=0.8)
+        else:
+            tracker.coast()
+    assert tracker.counts.rejected == 0
+    assert tracker.counts.fused == 60
+    # With σ_h = 37.8 m the innovation's σ is about 50 m: the gate (√21.1 σ ≈ 230 m) takes
+    # a 500 m outlier out, not a 300 m one whatever the track's own error.
+    tracker.update(_truth(60.1 - 0.8) + np.array([0.0, 500.0, 0.0]), age_s=0.8)
+    assert tracker.counts.rejected == 1
+
+
+def test_a_delayed_report_is_fused_at_its_time_of_validity() -> None:
+    # Noise-free reports at 1 Hz, each valid 1 s before it arrives: fused as current they
+    # would lag 50 m; fused at their time of validity the estimate now is the truth now.
+    tracker = KalmanTracker(0.1, 1.0)
+    for k in range(400):
+        t = 0.1 * k
+        if k % 10 == 0 and k >= 10:
+            estimate = tracker.update(_truth(t - 1.0), age_s=1.0)
+        else:
+            estimate = tracker.coast()
+    assert np.linalg.norm(estimate[:3] - _truth(39.9)) < 1.0
+    np.testing.assert_allclose(estimate[3:], VELOCITY, atol=0.5)
+    # A report older than the last fused one is not fused.
+    before = tracker.state.copy()
+    tracker.update(_truth(30.0), age_s=10.0)
+    assert tracker.counts.stale == 1
+    assert np.linalg.norm(tracker.state[:3] - before[:3]) < 10.0
+
+
+def test_a_persistent_jump_restarts_the_track_after_four_rejections() -> None:
+    tracker = KalmanTracker(0.1, 2.0, gate=CHI2_GATE_3DOF)
+    for k in range(100):
+        tracker.update(_truth(0.1 * k))
+    jump = np.array([0.0, 500.0, 0.0])
+    for k in range(100, 104):
+        tracker.update(_truth(0.1 * k) + jump)
+    assert tracker.counts.rejected == 3
+    assert tracker.counts.restarts == 1
+    # Restarted from a straight line through the four rejected measurements.
+    assert np.linalg.norm(tracker.state[:3] - (_truth(10.3) + jump)) < 1e-6
+    np.testing.assert_allclose(tracker.state[3:6], VELOCITY, atol=1e-6)
+
+
+def test_an_outlier_the_gate_let_through_does_not_spoil_the_track_for_good() -> None:
+    # ADS-B at 1 Hz: after two rejected outliers the coasted track's gate is wide enough to
+    # let the third in; the honest reports after it are then rejected, and the restart
+    # from them (not from the spoiled velocity) brings the track back.
+    rng = np.random.default_rng(14)
+    sigmas = (37.8, 37.8, 23.0)
+    tracker = KalmanTracker(0.1, 2.0, measurement_sigmas_m=sigmas, gate=CHI2_GATE_3DOF)
+    offset = np.array([-105.0, -461.0, 0.0])
+    for k in range(901):
+        t = 0.1 * k
+        if k % 10 == 0:
+            outlier = offset if 300 <= k <= 320 else 0.0
+            tracker.update(_truth(t) + outlier + rng.normal(0.0, sigmas))
+        else:
+            tracker.coast()
+    assert tracker.counts.rejected >= 2
+    assert np.linalg.norm(tracker.state[:3] - _truth(90.0)) < 60.0
+    np.testing.assert_allclose(tracker.state[3:6], VELOCITY, atol=15.0)

@@ -136,3 +136,13 @@ def test_brier_and_reliability_from_the_none_runs(runs: pd.DataFrame) -> None:
     top = reliability[reliability["bin_lo"] == 0.9].iloc[0]
     assert top["assessments"] == 11
     assert top["observed"] == 1.0
+
+
+def test_a_method_without_events_gets_an_exact_upper_bound() -> None:
+    base = np.zeros(100, bool)
+    base[:9] = True  # none: 9 NMACs in 100 encounters
+    ratio, lo, hi = paired_risk_ratio(np.zeros(100, bool), base)
+    assert ratio == 0.0
+    assert lo == 0.0
+    # Clopper–Pearson upper bound of 0/100 (3.62 %) over 9 %.
+    assert hi == pytest.approx(0.03621669 / 0.09, rel=1e-4)

@@ -121,3 +121,18 @@ def test_paired_counts_of_one_method_are_empty() -> None:
     paired = paired_counts(runs[runs["method"] == "a"])
     assert paired.empty
     assert list(paired.columns) == ["noise", "a", "b", "only_a", "only_b", "both", "neither"]
+
+
+def test_a_campaign_whose_runs_all_failed_still_gets_its_table() -> None:
+    runs = pd.DataFrame(
+        {
+            "encounter": ["E0", "E1"],
+            "noise": [1.0, 1.0],
+            "method": ["mpc", "mpc"],
+            "error": ["RuntimeError: x", "RuntimeError: y"],
+        }
+    )
+    table = table3(runs)
+    assert table.loc[0, "n"] == 0
+    assert table.loc[0, "failed_runs"] == 2
+    assert math.isnan(table.loc[0, "success_rate_pct"])

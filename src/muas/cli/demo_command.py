@@ -34,15 +34,24 @@ from muas.pipeline import DemoSettings, run_demo
     type=int,
     help="Campaign encounters per cell.",
 )
+@click.option(
+    "--daa-encounters",
+    default=DemoSettings.daa_encounters,
+    show_default=True,
+    type=int,
+    help="Encounter-model (DAA) campaign encounters per method.",
+)
 @click.option("--fresh", is_flag=True, help="Recompute every stage instead of reusing them.")
-def demo(out: Path, seed: int, encounters: int, fresh: bool) -> None:
+def demo(out: Path, seed: int, encounters: int, daa_encounters: int, fresh: bool) -> None:
     """Run the pipeline end to end on small embedded defaults; write report.html.
 
     Imports a real ADS-B sample, generates a small JSBSim dataset, trains and
     evaluates every predictor (Table 2), estimates collision risk over an
     encounter (dispersion cones), flies one avoidance closed-loop and runs a
     small campaign of both of the paper's methods at three noise levels
-    (Table 3). A re-run in the same folder reuses the stages whose settings
+    (Table 3), then a short encounter-model campaign (MIT LL model, σ = 2 m)
+    of none, vo-mpc-alert and risk-mpc: the DAA table with risk ratios
+    against none and their convergence. A re-run in the same folder reuses the stages whose settings
     have not changed. The last line names the report.
 
     \b
@@ -52,12 +61,17 @@ def demo(out: Path, seed: int, encounters: int, fresh: bool) -> None:
     check_output_directory(out, "summary.md")
     if encounters < 1:
         raise MuasInputError(f"--encounters must be >= 1, got {encounters}")
+    if daa_encounters < 1:
+        raise MuasInputError(f"--daa-encounters must be >= 1, got {daa_encounters}")
 
     def stage(name: str) -> None:
         click.echo(f"muas demo: {name}", err=True)
 
-    settings = DemoSettings(out_dir=out, seed=seed, encounters=encounters)
+    settings = DemoSettings(
+        out_dir=out, seed=seed, encounters=encounters, daa_encounters=daa_encounters
+    )
     total = encounters * len(settings.noise_levels) * len(settings.methods)
+    total += daa_encounters * len(settings.daa_methods)
     with progress_bar("campaign runs", total) as advance:
         seen = [0]
 
@@ -65,7 +79,7 @@ def demo(out: Path, seed: int, encounters: int, fresh: bool) -> None:
             advance(done - seen[0])
             seen[0] = done
             if done % max(1, total // 10) == 0:
-                click.echo(f"muas demo:   campaign {done}/{_total} runs", err=True)
+                click.echo(f"muas demo:   campaigns {done}/{_total} runs", err=True)
 
         result = run_demo(settings, stage, fresh=fresh, progress=progress)
     click.echo(f"report: {result.report}")

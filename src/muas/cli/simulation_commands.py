@@ -39,17 +39,21 @@ from muas.simulation import (
 from muas.simulation import simulate as simulate_run
 from muas.simulation.campaign import CHECKPOINT, MARKER, prepare_folder
 from muas.simulation.daa import (
+    daa_fault_markdown,
+    daa_fault_table,
     daa_markdown,
     daa_table,
     risk_ratio_convergence,
     risk_reliability,
 )
 from muas.simulation.encounters import Encounter
+from muas.simulation.faults import FaultSettings
 from muas.simulation.methods import in_loop_predictor
 from muas.simulation.metrics import WELL_CLEAR_NAMES
 from muas.simulation.provenance import DEFAULT_INTRUDER_SEED_OFFSET, check_intruders_unseen
 from muas.simulation.run import record_table
 from muas.simulation.scenario_file import Scenario
+from muas.simulation.sensors import SENSOR_NAMES, sensor_from_name
 from muas.simulation.suites import check_suite_name, traffic_suite
 from muas.simulation.table3 import TABLE3_COLUMNS
 from muas.simulation.wiring import with_tdc
@@ -76,10 +80,10 @@ def default_scenario() -> Scenario:
 )
 @click.option(
     "--method",
-    default="vo-mpc-alert",
+    default="risk-mpc",
     show_default=True,
-    help=f"One of {', '.join(BASE_METHODS)} (vo-mpc is the paper's, vo-mpc-alert the best "
-    "measured), optionally :PREDICTOR.",
+    help=f"One of {', '.join(BASE_METHODS)} (vo-mpc is the paper's; risk-mpc the best "
+    "measured, docs/simulation.md), optionally :PREDICTOR.",
 )
 @click.option("--noise", type=float, default=None, help="Measurement σ (m); overrides the file.")
 @click.option("--seed", type=int, default=None, help="Noise seed; overrides the file.")
@@ -188,7 +192,8 @@ def write_campaign_outputs(
     notes: tuple[str, ...] = (),
 ) -> pd.DataFrame:
     """table3.csv, table3.md, runs.parquet and the DAA files (daa.csv, daa.md,
-    daa_reliability.csv, daa_convergence.csv and .png), each written atomically.
+    daa_reliability.csv, daa_convergence.csv and .png; with faults daa_faults.csv),
+    each written atomically.
 
     The DAA tables are computed first, so that a campaign whose risk ratios cannot be
     computed writes nothing but its checkpoint."""
@@ -196,6 +201,7 @@ def write_campaign_outputs(
     daa = daa_table(runs, settings.well_clear, require_none=settings.risk_ratios)
     scores, reliability = risk_reliability(runs, settings.simulation.monitor.tdc.separation_m)
     convergence = risk_ratio_convergence(runs, settings.well_clear)
+    faults = daa_fault_table(runs, settings.well_clear)
     table = table3(runs)
     paired = paired_counts(runs)
     with atomic_path(out / "table3.csv") as tmp:
@@ -214,9 +220,14 @@ def write_campaign_outputs(
     with atomic_path(out / "daa_convergence.csv") as tmp:
         convergence.to_csv(tmp, index=False)
     save_figure(convergence_figure(convergence), out / "daa_convergence.png")
+    if settings.faults is not None:
+        with atomic_path(out / "daa_faults.csv") as tmp:
+            faults.to_csv(tmp, index=False)
     with atomic_path(out / "daa.md") as tmp:
         tmp.write_text(
-            daa_markdown(daa, scores, reliability, settings.suite_name, notes), encoding="utf-8"
+            daa_markdown(daa, scores, reliability, settings.suite_name, notes)
+            + daa_fault_markdown(faults),
+            encoding="utf-8",
         )
     return table
 
@@ -289,6 +300,20 @@ def write_campaign_outputs(
     help="The table --model-dir was trained on: intruders from --data are checked against "
     "its train/val trajectories by content.",
 )
+@click.option(
+    "--sensor",
+    default="white",
+    show_default=True,
+    help=f"How the intruder is seen: {', '.join(SENSOR_NAMES)} (white: the paper's N(0, σ²) at "
+    "10 Hz; adsb: 1 Hz reports, 0.5–1.5 s latency, dropouts, NACp 8 correlated error). The "
+    "UAV's navigation stays white at σ.",
+)
+@click.option(
+    "--faults",
+    is_flag=True,
+    help="Draw at most one fault per run (track lost, outliers, frozen or NaN reports, a "
+    "failing solver or predictor) and write daa_faults.csv.",
+)
 @click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def campaign(
     encounters: int,
@@ -308,6 +333,8 @@ def campaign(
     well_clear: str,
     risk_ratios: bool | None,
     training_data: Path | None,
+    sensor: str,
+    faults: bool,
     fresh: bool,
 ) -> None:
     """Run many randomised encounters per (noise, method) cell: Table 3 and the DAA table.
@@ -323,11 +350,14 @@ def campaign(
           --out table3/ --jobs 2
       muas campaign --suite encounter-model --encounters 100 --noise 2 \\
           --methods none,mpc,vo-mpc-alert --out daa/
+      muas campaign --suite encounter-model --sensor adsb --faults --encounters 100 \\
+          --noise 2 --methods none,vo-mpc-alert --out faults/
     """
     check_output_directory(out, MARKER)
     if jobs is not None and jobs < 1:
         raise MuasInputError(f"--jobs must be >= 1, got {jobs}")
     suite_name = check_suite_name(suite.strip())
+    sensor_settings = sensor_from_name(sensor.strip())
     if well_clear not in WELL_CLEAR_NAMES:
         raise MuasInputError(
             f"unknown --well-clear {well_clear!r} (choose from {', '.join(WELL_CLEAR_NAMES)})"
@@ -365,6 +395,8 @@ def campaign(
         suite=suite_settings,
         well_clear=well_clear,
         risk_ratios=asked,
+        sensor=sensor_settings,
+        faults=FaultSettings() if faults else None,
     )
     if model_dir is not None:
         load_bundle(model_dir)  # a bad --model-dir fails now, with its message

@@ -10,7 +10,10 @@ Stages, each writing under the output folder:
    generated S-turning aircraft passing it (dispersion cones, Figures 9, 11);
 5. one closed-loop avoidance (Figure 12);
 6. a small campaign: Table 3 (both of the paper's methods, three noise levels);
-7. report.html, self-contained, with everything above.
+7. a short encounter-model campaign (MIT LL model, σ = 2 m): the DAA table with
+   risk ratios of ``vo-mpc-alert`` and ``risk-mpc`` against ``none``, and their
+   convergence;
+8. report.html, self-contained, with everything above.
 
 A stage whose settings, seed and inputs have not changed since the last run
 in the same folder is reused (its key is kept in ``.cache/``), unless
@@ -34,6 +37,7 @@ from muas.control import DEFAULT
 from muas.data import TrajectoryTable, read_table
 from muas.data.generate import GenerationSettings
 from muas.data.windows import DEFAULT_WINDOW
+from muas.errors import MuasInputError
 from muas.pipeline.cache import StageCache
 from muas.pipeline.files import write_text
 from muas.pipeline.stages import (
@@ -41,27 +45,35 @@ from muas.pipeline.stages import (
     adsb_stage,
     avoidance_stage,
     campaign_stage,
+    daa_stage,
     dataset_stage,
     held_out_intruders,
     models_stage,
     risk_stage,
 )
 from muas.prediction.pipeline import TrainingPlan
-from muas.reporting.demo_page import DemoPage, PredictionExample, demo_report_html
+from muas.reporting.demo_page import DaaResults, DemoPage, PredictionExample, demo_report_html
 from muas.reporting.tables import table2_markdown, table3_markdown
 from muas.risk import Cones, TdcSettings
 from muas.safety import NOISE_SIGMA_M
-from muas.simulation import NOISE_LEVELS_M, CampaignSettings, EncounterSampler, paired_counts
+from muas.simulation import (
+    NOISE_LEVELS_M,
+    CampaignSettings,
+    EncounterSampler,
+    paired_counts,
+    parse_method,
+)
+from muas.simulation.suites import DEFAULT_ENCOUNTER_MODEL, TrafficSuiteSettings, traffic_suite
 from muas.simulation.wiring import SimulationSettings, with_tdc
 
 log = logging.getLogger("muas")
 Stage = Callable[[str], None]
-STAGES = 7
+STAGES = 8
 
 
 @dataclass(frozen=True)
 class DemoSettings:
-    """What the demo runs (defaults: about 5 minutes on 2 cores)."""
+    """What the demo runs (defaults: about 4 minutes on 2 cores)."""
 
     out_dir: Path = Path("muas-demo")
     """Where every stage writes."""
@@ -77,10 +89,27 @@ class DemoSettings:
     """Campaign measurement noise σ, metres."""
     methods: tuple[str, ...] = ("mpc", "vo-mpc")
     """The paper's two methods (VO within 75 m); see docs/simulation.md for the variants."""
+    daa_encounters: int = 20
+    """Encounters per method of the encounter-model (DAA) campaign."""
+    daa_noise: float = 2.0
+    """Its measurement noise σ, metres."""
+    daa_methods: tuple[str, ...] = ("none", "vo-mpc-alert", "risk-mpc")
+    """Its methods; ``none`` (the risk ratios' reference) must be among them."""
     trials: int = 1000
     """TDC Monte Carlo trials (paper: 1000)."""
     jobs: int = field(default_factory=lambda: max(1, len(os.sched_getaffinity(0))))
     """Campaign worker processes (does not change the result)."""
+
+    def __post_init__(self) -> None:
+        if self.encounters < 1:
+            raise MuasInputError(f"demo encounters must be >= 1, got {self.encounters}")
+        if self.daa_encounters < 1:
+            raise MuasInputError(f"demo DAA encounters must be >= 1, got {self.daa_encounters}")
+        if not any(parse_method(m).base == "none" for m in self.daa_methods):
+            raise MuasInputError(
+                "the demo's DAA methods must include none (the risk ratios' reference), "
+                f"got {list(self.daa_methods)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -104,7 +133,7 @@ def run_demo(
     announce = stage or (lambda name: log.info("%s", name))
     out = settings.out_dir
     if fresh and out.exists():
-        for name in (".cache", "campaign", "run", "models", "figures"):
+        for name in (".cache", "campaign", "daa", "run", "models", "figures"):
             shutil.rmtree(out / name, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     cache = StageCache(out)
@@ -194,6 +223,16 @@ def run_demo(
         "",
     ]
 
+    table3_runs = settings.encounters * len(settings.noise_levels) * len(settings.methods)
+    total_runs = table3_runs + settings.daa_encounters * len(settings.daa_methods)
+
+    def report(offset: int) -> Progress | None:
+        """Both campaigns on one count: ``progress(done, total_runs)``."""
+        if progress is None:
+            return None
+        sink = progress
+        return lambda done, _total: sink(offset + done, total_runs)
+
     # 6. campaign: Table 3 ----------------------------------------------------------------------
     campaign = CampaignSettings(
         encounters=settings.encounters,
@@ -204,7 +243,11 @@ def run_demo(
         simulation=simulation,
     )
     key = cache.key(
-        "campaign", models_key, dataset_key, "test-split", campaign.fingerprint(),
+        "campaign",
+        models_key,
+        dataset_key,
+        "test-split",
+        campaign.fingerprint(),
         settings.encounters,
     )
     campaign_dir = out / "campaign"
@@ -216,7 +259,7 @@ def run_demo(
             "campaign", models_key, dataset_key, "test-split", campaign.fingerprint()
         )
         record = campaign_stage(
-            campaign_dir, campaign, intruders, cache, started, settings.jobs, progress
+            campaign_dir, campaign, intruders, cache, started, settings.jobs, report(0)
         )
         cache.store("campaign", key, record)
     runs = pd.read_parquet(campaign_dir / "runs.parquet")
@@ -224,14 +267,92 @@ def run_demo(
     paired = paired_counts(runs)
     lines += [table3_markdown(table, paired), ""]
 
-    # 7. report ---------------------------------------------------------------------------------
-    announce(f"7/{STAGES} writing report.html")
-    page = demo_page(
-        out, settings, dataset, table2_frame, table, paired, adsb_lines, avoidance, tdc, simulation
+    # 7. encounter-model campaign: the DAA table --------------------------------------------
+    suite = traffic_suite("encounter-model")
+    daa_campaign = CampaignSettings(
+        encounters=settings.daa_encounters,
+        noise_levels=(settings.daa_noise,),
+        methods=settings.daa_methods,
+        seed=settings.seed,
+        model_dir=str((out / "models").resolve()),
+        simulation=simulation,
+        suite=suite,
+        risk_ratios=True,
     )
-    report = write_text(out / "report.html", demo_report_html(page))
+    key = cache.key("daa", models_key, daa_campaign.fingerprint(), settings.daa_encounters)
+    daa_dir = out / "daa"
+    record = cache.load("daa", key, [daa_dir / "daa.csv", daa_dir / "daa_convergence.csv"])
+    title = (
+        f"running an encounter-model campaign: {settings.daa_encounters} encounters per "
+        "method (DAA)"
+    )
+    if begin(7, title, record):
+        started = cache.key("daa", models_key, daa_campaign.fingerprint())
+        record = daa_stage(
+            daa_dir, daa_campaign, cache, started, settings.jobs, report(table3_runs)
+        )
+        cache.store("daa", key, record)
+    daa = DaaResults(
+        table=pd.read_csv(daa_dir / "daa.csv"),
+        convergence=pd.read_csv(daa_dir / "daa_convergence.csv"),
+        encounters=settings.daa_encounters,
+        suite=suite,
+    )
+    lines += [*daa_summary(daa), ""]
+
+    # 8. report ---------------------------------------------------------------------------------
+    announce(f"8/{STAGES} writing report.html")
+    page = demo_page(
+        out,
+        settings,
+        dataset,
+        table2_frame,
+        table,
+        paired,
+        adsb_lines,
+        avoidance,
+        tdc,
+        simulation,
+        daa,
+    )
+    report_path = write_text(out / "report.html", demo_report_html(page))
     summary = write_text(out / "summary.md", "\n".join(lines) + "\n")
-    return DemoResult(out_dir=out, summary=summary, report=report, reused=tuple(reused))
+    return DemoResult(out_dir=out, summary=summary, report=report_path, reused=tuple(reused))
+
+
+def _pct(value: float, lo: float, hi: float, digits: int = 1) -> str:
+    if not np.isfinite(value):
+        return "–"
+    return f"{value:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def daa_summary(daa: DaaResults) -> list[str]:
+    """summary.md's DAA lines: one per (noise, method) of daa.csv."""
+    suite: TrafficSuiteSettings = daa.suite
+    lines = [
+        f"## Detect and avoid (encounter-model suite, model {suite.model}, "
+        f"{daa.encounters} encounters per method: a small sample)",
+        "",
+        "Rates in % with Clopper–Pearson 95 % intervals; risk ratios (RR) against `none` over "
+        "the same encounters with paired-bootstrap 95 % intervals (daa/daa.md).",
+        "",
+    ]
+    for r in daa.table.to_dict("records"):
+        ratios = "".join(
+            f", RR {label} "
+            + _pct(r[f"risk_ratio_{key}"], r[f"risk_ratio_{key}_lo"], r[f"risk_ratio_{key}_hi"], 2)
+            for key, label in (("nmac", "NMAC"), ("lowc", "LoWC"))
+            if str(r["method"]).partition(":")[0] != "none"
+        )
+        lines.append(
+            f"- σ = {r['noise']:g} m, {r['method']} (n = {r['n']}): "
+            f"NMAC {_pct(r['nmac_pct'], r['nmac_lo_pct'], r['nmac_hi_pct'])} %, "
+            f"LoWC {_pct(r['lowc_pct'], r['lowc_lo_pct'], r['lowc_hi_pct'])} %{ratios}, "
+            f"alert {r['alert_pct']:.0f} %, nuisance alert {r['nuisance_alert_pct']:.0f} % "
+            f"(of {r['nuisance_n']}), median alert lead {r['median_alert_lead_s']:.1f} s, "
+            f"mean max deviation {r['mean_deviation_m']:.1f} m"
+        )
+    return lines
 
 
 def demo_page(
@@ -245,6 +366,7 @@ def demo_page(
     avoidance: dict[str, Any],
     tdc: TdcSettings,
     simulation: SimulationSettings,
+    daa: DaaResults | None = None,
 ) -> DemoPage:
     """The page's content, read back from the stages' files under ``out``."""
     examples = np.load(out / "report_data" / "prediction.npz")
@@ -296,6 +418,7 @@ def demo_page(
         paired=paired,
         settings=report_settings(settings, tdc, simulation),
         pngs=sorted(str(p.relative_to(out)) for p in (out / "figures").glob("*.png")),
+        daa=daa,
     )
 
 
@@ -320,4 +443,7 @@ def report_settings(
         f"collision distance {simulation.collision_distance_m:g} m",
         "campaign": f"{settings.encounters} encounters × noise {list(settings.noise_levels)} × "
         f"methods {list(settings.methods)}",
+        "DAA campaign": f"suite encounter-model (model {DEFAULT_ENCOUNTER_MODEL}), "
+        f"{settings.daa_encounters} encounters × noise [{settings.daa_noise:g}] × "
+        f"methods {list(settings.daa_methods)}, well clear suas",
     }

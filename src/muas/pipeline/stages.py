@@ -39,6 +39,7 @@ from muas.risk import TdcEstimator, TdcSettings
 from muas.risk.encounter import cones_at, encounter_risk
 from muas.safety import NOISE_SIGMA_M
 from muas.simulation import CampaignSettings, EncounterSampler, paired_counts, run_campaign, table3
+from muas.simulation.daa import daa_markdown, daa_table, risk_ratio_convergence, risk_reliability
 from muas.simulation.methods import in_loop_predictor, parse_method
 from muas.simulation.run import record_table, simulate
 from muas.simulation.wiring import SimulationSettings
@@ -240,6 +241,13 @@ def avoidance_stage(
     }
 
 
+def _resume_or_clear(folder: Path, cache: StageCache, name: str, started: str) -> None:
+    """Keep ``folder``'s finished runs only if its campaign began under ``started``."""
+    if folder.exists() and cache.load(name, started, []) is None:
+        shutil.rmtree(folder)
+    cache.store(name, started, {})
+
+
 def campaign_stage(
     folder: Path,
     campaign: CampaignSettings,
@@ -252,12 +260,49 @@ def campaign_stage(
     """The campaign into ``folder``: its runs (``runs.parquet``), ``table3.csv`` and
     ``table3.md``. It resumes run by run; a campaign begun under another ``started`` key
     (other settings, not just more encounters) is removed first."""
-    if folder.exists() and cache.load("campaign-started", started, []) is None:
-        shutil.rmtree(folder)
-    cache.store("campaign-started", started, {})
+    _resume_or_clear(folder, cache, "campaign-started", started)
     runs = run_campaign(campaign, folder, dataset, "local", jobs, progress=progress)
     table = table3(runs)
     write_csv(table, folder / "table3.csv")
     write_text(folder / "table3.md", table3_markdown(table, paired_counts(runs)))
     write_parquet(runs, folder / "runs.parquet")
+    return {}
+
+
+DAA_NOTE = (
+    "demo size: {n} encounters per method, so every interval is wide; "
+    "docs/evaluation.md has the 1 000-encounter figures"
+)
+
+
+def daa_stage(
+    folder: Path,
+    campaign: CampaignSettings,
+    cache: StageCache,
+    started: str,
+    jobs: int,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """An encounter-model campaign (``campaign.suite`` a traffic suite, ``none`` among the
+    methods) into ``folder``: ``runs.parquet``, ``daa.csv``, ``daa.md``,
+    ``daa_reliability.csv`` and ``daa_convergence.csv`` (each risk ratio over the first n
+    encounters). Resumes run by run like :func:`campaign_stage`."""
+    _resume_or_clear(folder, cache, "daa-started", started)
+    runs = run_campaign(campaign, folder, None, "local", jobs, progress=progress)
+    daa = daa_table(runs, campaign.well_clear, require_none=True)
+    scores, reliability = risk_reliability(runs, campaign.simulation.monitor.tdc.separation_m)
+    convergence = risk_ratio_convergence(runs, campaign.well_clear)
+    write_parquet(runs, folder / "runs.parquet")
+    write_csv(daa, folder / "daa.csv")
+    write_csv(
+        reliability.merge(scores, on="noise", suffixes=("", "_all"))
+        if len(reliability)
+        else reliability,
+        folder / "daa_reliability.csv",
+    )
+    write_csv(convergence, folder / "daa_convergence.csv")
+    note = DAA_NOTE.format(n=campaign.encounters)
+    write_text(
+        folder / "daa.md", daa_markdown(daa, scores, reliability, campaign.suite_name, (note,))
+    )
     return {}

@@ -1,4 +1,4 @@
-"""The demo's report.html: its five sections drawn from results the pipeline hands over.
+"""The demo's report.html: its sections drawn from results the pipeline hands over.
 
 Nothing here trains, simulates or reads a stage's files: :mod:`muas.pipeline`
 loads the results into a :class:`DemoPage` and this module lays them out.
@@ -14,8 +14,15 @@ import pandas as pd
 
 from muas.data.table import TrajectoryTable
 from muas.reporting import interactive
-from muas.reporting.report import ReportSection, render_report, table2_html, table3_html
+from muas.reporting.report import (
+    ReportSection,
+    daa_html,
+    render_report,
+    table2_html,
+    table3_html,
+)
 from muas.risk.tdc import Cones
+from muas.simulation.suites import TrafficSuiteSettings
 from muas.types import FloatArray
 
 TITLE = "muas demo report"
@@ -31,6 +38,20 @@ class PredictionExample:
     """(H, 3) metres ENU: what the aircraft flew."""
     forecasts: Mapping[str, FloatArray]
     """Predictor name -> (H, 3) mean forecast."""
+
+
+@dataclass(frozen=True)
+class DaaResults:
+    """A short encounter-model campaign: its DAA table and risk-ratio convergence."""
+
+    table: pd.DataFrame
+    """Rows of ``daa.csv`` (:func:`muas.simulation.daa.daa_table`)."""
+    convergence: pd.DataFrame
+    """Rows of ``daa_convergence.csv`` (:func:`muas.simulation.daa.risk_ratio_convergence`)."""
+    encounters: int
+    """Encounters per (noise, method) cell."""
+    suite: TrafficSuiteSettings
+    """The suite the encounters were drawn from (model, miss ranges, UAV mission)."""
 
 
 @dataclass(frozen=True)
@@ -73,10 +94,51 @@ class DemoPage:
     """The settings table closing the page."""
     pngs: Sequence[str] = ()
     """Static figures to link, relative to the page."""
+    daa: DaaResults | None = None
+    """The detect-and-avoid campaign; its section is left out when None."""
+
+
+def daa_section(daa: DaaResults) -> ReportSection:
+    """The DAA table and the convergence of its risk ratios, with what they mean."""
+    suite = daa.suite
+    lo_h, hi_h = suite.horizontal_miss_ft
+    lo_v, hi_v = suite.vertical_miss_ft
+    lo_a, hi_a = suite.own_altitude_ft
+    well_clear = str(daa.table["well_clear"].iloc[0]) if len(daa.table) else "suas"
+    section = ReportSection("6. Detect and avoid — encounter-model suite")
+    section.text(
+        f"Encounters as detect-and-avoid validation (RTCA DO-365, ASTM F3442) draws them: the "
+        f"intruder is a track sampled from the MIT Lincoln Laboratory uncorrelated encounter "
+        f"model {suite.model} (trained on OpenSky ADS-B traffic), the UAV flies straight and "
+        f"level at {lo_a:g}–{hi_a:g} ft above ground, and the two are placed so that, "
+        f"unmitigated, the closest approach has a horizontal miss drawn uniformly in "
+        f"{lo_h:g}–{hi_h:g} ft and a vertical one in {lo_v:+g} to {hi_v:+g} ft (the sUAS "
+        "well-clear volume). Every method flies the same encounters; the method none flies them "
+        "without avoiding. "
+        "NMAC: closer than 500 ft horizontally and 100 ft vertically at the same instant; "
+        f"LoWC: loss of well clear (definition {well_clear}; sUAS: 2 000 ft, 250 ft); both "
+        "measured continuously between samples. A risk ratio "
+        "is a method's events over none's on the same encounters (below 1: the method "
+        "helps), with a paired-bootstrap 95 % interval; rates carry exact Clopper–Pearson 95 % "
+        "intervals; a nuisance alert is an alert in an encounter whose none run had no NMAC. "
+        f"The sample is small — {daa.encounters} encounters per method — so the intervals "
+        "are wide and nothing here is a validation result; docs/evaluation.md describes the "
+        "suite and the larger campaigns."
+    )
+    section.raw(daa_html(daa.table))
+    section.figure(interactive.convergence_2d(daa.convergence))
+    section.text(
+        "Each ratio over the first n encounters (by index) with its 95 % interval, as DO-365 "
+        "practice runs encounters until the estimate settles; interval ends above "
+        f"{interactive.RATIO_CAP:g} (or unbounded, when some resample of none has no event) "
+        f"are drawn at {interactive.RATIO_CAP:g}, and a ratio is left out while none has had "
+        "no event."
+    )
+    return section
 
 
 def demo_sections(page: DemoPage) -> list[ReportSection]:
-    """The page's sections: data, prediction, risk, avoidance, campaign."""
+    """The page's sections: data, prediction, risk, avoidance, campaign, detect and avoid."""
     data = ReportSection("1. Data")
     data.text("ADS-B import of a real OpenSky sample: " + "; ".join(page.adsb_lines))
     data.figure(interactive.samples_3d(page.dataset))
@@ -150,7 +212,10 @@ def demo_sections(page: DemoPage) -> list[ReportSection]:
         f"{page.collision_distance_m:g} m. The paper's encounter set is not published."
     )
     campaign.raw(table3_html(page.table3, page.paired))
-    return [data, prediction, risk_section, control, campaign]
+    sections = [data, prediction, risk_section, control, campaign]
+    if page.daa is not None:
+        sections.append(daa_section(page.daa))
+    return sections
 
 
 def demo_report_html(page: DemoPage) -> str:
@@ -158,4 +223,11 @@ def demo_report_html(page: DemoPage) -> str:
     return render_report(TITLE, demo_sections(page), page.settings, page.pngs)
 
 
-__all__ = ["DemoPage", "PredictionExample", "demo_report_html", "demo_sections"]
+__all__ = [
+    "DaaResults",
+    "DemoPage",
+    "PredictionExample",
+    "daa_section",
+    "demo_report_html",
+    "demo_sections",
+]

@@ -9,7 +9,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
+import pandas as pd
 import plotly.graph_objects as go
+from plotly.subplots import make_subplots
 
 from muas.data.table import TrajectoryTable
 from muas.risk.tdc import Cones
@@ -30,6 +32,17 @@ MODEL_COLOURS = {  # one per name of muas.prediction.registry.PREDICTORS (a test
     "lstm": "#2ca02c",
     "ekf-lstm": "#d62728",
 }
+METHOD_COLOURS = {  # one per muas.simulation.BASE_METHODS name (a test checks)
+    "none": "#7f7f7f",
+    "mpc": "#1f77b4",
+    "vo-mpc": "#2ca02c",
+    "vo-mpc-alert": "#ff7f0e",
+    "mpc-long": "#9467bd",
+    "risk-mpc": "#d62728",
+}
+RATIO_CAP = 10.0
+"""Upper end of the drawn risk-ratio intervals (a bootstrap bound can be +inf)."""
+_EVENTS = {"nmac": "NMAC", "lowc": "loss of well clear"}
 _SCENE = {
     "xaxis_title": "east [m]",
     "yaxis_title": "north [m]",
@@ -297,9 +310,95 @@ def separation_2d(
     return _layout(figure, "Separation and collision probability during the encounter", False)
 
 
+def _rgba(colour: str, alpha: float) -> str:
+    r, g, b = (int(colour[k : k + 2], 16) for k in (1, 3, 5))
+    return f"rgba({r},{g},{b},{alpha})"
+
+
+def convergence_2d(convergence: pd.DataFrame) -> go.Figure:
+    """Each risk ratio against the number of encounters with its 95 % interval (shaded),
+    one panel per event (NMAC, loss of well clear), from
+    :func:`muas.simulation.daa.risk_ratio_convergence`'s frame (``noise, method, event,
+    encounters, ratio, lo, hi``). Points whose ratio is undefined (``none`` had no event
+    yet) are left out; interval ends above :data:`RATIO_CAP` are drawn at the cap."""
+    figure = make_subplots(
+        rows=1, cols=len(_EVENTS), subplot_titles=[f"risk ratio, {t}" for t in _EVENTS.values()]
+    )
+    most = int(convergence["encounters"].max()) if len(convergence) else 1
+    noises = sorted(set(convergence["noise"])) if len(convergence) else []
+    for col, event in enumerate(_EVENTS, start=1):
+        # The reference (ratio 1 = no better than flying without avoidance) as a trace,
+        # so every panel has one even before any ratio is defined.
+        figure.add_trace(
+            go.Scatter(
+                x=[0, most],
+                y=[1.0, 1.0],
+                mode="lines",
+                name="none (ratio 1)",
+                legendgroup="reference",
+                showlegend=col == 1,
+                line={"color": "black", "width": 1, "dash": "dot"},
+                hoverinfo="skip",
+            ),
+            row=1,
+            col=col,
+        )
+        part = convergence[convergence["event"] == event]
+        for (noise, method), line in part.groupby(["noise", "method"], sort=False):
+            finite = line[np.isfinite(line["ratio"].to_numpy(dtype=float))].sort_values(
+                "encounters"
+            )
+            colour = METHOD_COLOURS.get(str(method).partition(":")[0], "#333333")
+            name = str(method) if len(noises) < 2 else f"{method}, σ = {noise:g} m"
+            x = finite["encounters"].to_numpy(dtype=float)
+            lo = np.minimum(finite["lo"].to_numpy(dtype=float), RATIO_CAP)
+            hi = np.minimum(finite["hi"].to_numpy(dtype=float), RATIO_CAP)
+            figure.add_trace(
+                go.Scatter(
+                    x=np.concatenate([x, x[::-1]]),
+                    y=np.concatenate([hi, lo[::-1]]),
+                    fill="toself",
+                    mode="lines",
+                    line={"width": 0},
+                    fillcolor=_rgba(colour, 0.18),
+                    name=f"{name} 95 %",
+                    legendgroup=name,
+                    showlegend=False,
+                    hoverinfo="skip",
+                ),
+                row=1,
+                col=col,
+            )
+            figure.add_trace(
+                go.Scatter(
+                    x=x,
+                    y=finite["ratio"].to_numpy(dtype=float),
+                    customdata=np.stack([lo, hi], axis=1),
+                    mode="lines+markers",
+                    name=name,
+                    legendgroup=name,
+                    showlegend=col == 1,
+                    line={"color": colour},
+                    hovertemplate="%{x} encounters: %{y:.2f} [%{customdata[0]:.2f}, "
+                    "%{customdata[1]:.2f}]<extra>" + name + "</extra>",
+                ),
+                row=1,
+                col=col,
+            )
+        figure.update_xaxes(title_text="encounters (paired with none)", row=1, col=col)
+        figure.update_yaxes(title_text="risk ratio vs none", rangemode="tozero", row=1, col=col)
+    figure = _layout(
+        figure, "Risk ratios against none as encounters accumulate (95 % intervals)", False
+    )
+    figure.update_layout(height=440, margin={"t": 80})
+    return figure
+
+
 __all__ = [
+    "METHOD_COLOURS",
     "avoidance_3d",
     "cones_3d",
+    "convergence_2d",
     "prediction_3d",
     "probability_2d",
     "samples_3d",

@@ -2,8 +2,8 @@
 
 Everything is inlined — plotly.js, the figures' data, the CSS — so the page
 opens offline from any folder. Tables 2 and 3 carry the paper's figures
-beside ours; the settings and the versions of muas and its main dependencies
-close the page.
+beside ours, the detect-and-avoid table (daa.csv) its intervals; the settings
+and the versions of muas and its main dependencies close the page.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime as dt
 import html
 import importlib.metadata
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,6 +22,7 @@ from plotly.offline import get_plotlyjs
 
 from muas.reporting.paper import PAPER_TABLE2, PAPER_TABLE2_MODELS, PAPER_TABLE3
 from muas.reporting.tables import TABLE2_METRICS, table2_layout
+from muas.simulation.daa import none_method
 from muas.simulation.table3 import sign_test_p
 
 DEPENDENCIES = (
@@ -162,6 +164,57 @@ def table3_html(table: pd.DataFrame, paired: pd.DataFrame | None = None) -> str:
                 f"{_cell(int(pair['neither']))}<td>{p:.3g}</td></tr>"
             )
         rows.append("</table>")
+    return "\n".join(rows)
+
+
+def _with_interval(value: Any, lo: Any, hi: Any, digits: int = 1) -> str:
+    """``value [lo, hi]``, or ``–`` when undefined; an infinite bound reads ``∞``."""
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        return "–"
+
+    def number(x: Any) -> str:
+        x = float(x)
+        return "∞" if math.isinf(x) else ("–" if math.isnan(x) else f"{x:.{digits}f}")
+
+    return f"{value:.{digits}f} [{number(lo)}, {number(hi)}]"
+
+
+def daa_html(table: pd.DataFrame) -> str:
+    """The detect-and-avoid table (rows of daa.csv): NMAC and LoWC rates and risk ratios
+    against ``none`` with their 95 % intervals, alerting, deviation. One row per
+    (noise, method); the ``none`` row is the ratios' reference."""
+    reference = none_method(table) if len(table) else None
+    head = (
+        "<tr><th>noise σ (m)</th><th class='label'>method</th><th>n</th>"
+        "<th>NMAC (%)</th><th>LoWC (%)</th><th>risk ratio NMAC</th><th>risk ratio LoWC</th>"
+        "<th>alert (%)</th><th>nuisance alert (%)</th><th>median alert lead (s)</th>"
+        "<th>mean max deviation (m)</th><th>failed runs</th></tr>"
+    )
+    rows = [f'<table id="daa">{head}']
+    for r in table.to_dict("records"):
+        rates = {
+            key: _with_interval(r[f"{key}_pct"], r[f"{key}_lo_pct"], r[f"{key}_hi_pct"])
+            for key in ("nmac", "lowc", "alert", "nuisance_alert")
+        }
+        if r["method"] == reference:
+            ratios = {key: "1 (reference)" for key in ("nmac", "lowc")}
+        else:
+            ratios = {
+                key: _with_interval(
+                    r[f"risk_ratio_{key}"], r[f"risk_ratio_{key}_lo"], r[f"risk_ratio_{key}_hi"], 2
+                )
+                for key in ("nmac", "lowc")
+            }
+        nuisance = f"{rates['nuisance_alert']} of {int(r['nuisance_n'])}"
+        noise = f"{r['noise']:g}"
+        rows.append(
+            f"<tr>{_cell(noise)}{_cell(r['method'], 'label')}{_cell(int(r['n']))}"
+            f"{_cell(rates['nmac'])}{_cell(rates['lowc'])}{_cell(ratios['nmac'])}"
+            f"{_cell(ratios['lowc'])}{_cell(rates['alert'])}{_cell(nuisance)}"
+            f"{_cell(float(r['median_alert_lead_s']))}{_cell(float(r['mean_deviation_m']))}"
+            f"{_cell(int(r['failed_runs']))}</tr>"
+        )
+    rows.append("</table>")
     return "\n".join(rows)
 
 

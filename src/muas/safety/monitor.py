@@ -18,6 +18,15 @@ The monitor takes its parts: the trackers (a factory), the predictor, the risk
 estimator, the controller and the alerting rule. Left out, the trackers, the
 estimator and the rule are the paper's (Kalman trackers, TDC, threshold on
 P_total), built from :class:`MonitorSettings`.
+
+Imperfect surveillance (docs/evaluation.md, "Sensors and faults"): the intruder's
+measurement may be missing at a step (``None`` or NaN: its tracker coasts), carry
+its age (a delayed report, fused at its time of validity), or be gated out by
+the tracker. Until the intruder's first measurement there is nothing to assess
+or avoid. A forecast (or risk estimate) that is not finite raises the alert:
+fail-safe, because the last assessment says nothing about a conflict that
+develops while the predictor is down, and the avoidance controller needs only
+the tracker's estimate; the fault is counted (``nonfinite_forecasts``).
 """
 
 from __future__ import annotations
@@ -39,7 +48,14 @@ from muas.risk.encounter import path_from_forecast
 from muas.risk.tdc import TdcEstimator, TdcSettings
 from muas.safety.alerting import AlertRule, ThresholdAlert
 from muas.safety.paths import NominalPath
-from muas.safety.tracking import TrackerFactory, kalman_trackers, turn_extrapolation
+from muas.safety.tracking import (
+    KalmanTracker,
+    TrackCounts,
+    Tracker,
+    TrackerFactory,
+    kalman_trackers,
+    turn_extrapolation,
+)
 from muas.types import FloatArray
 
 Mode = Literal["nominal", "avoid"]
@@ -69,6 +85,13 @@ class MonitorSettings:
     """k_p of the nominal path-following law a = k_p Δp + 2√k_p Δv, 1/s²."""
     jerk_sigma: float = 3.0
     """Trackers' process noise, m/s³."""
+    intruder_sigma_m: tuple[float, float, float] | None = None
+    """Per-axis σ (x, y, z) of the intruder's measurements the intruder tracker assumes
+    (its R), metres, where the sensor differs from ``noise_sigma_m`` (ADS-B: the NACp's
+    horizontal σ and the geometric-altitude σ); None: ``noise_sigma_m``."""
+    innovation_gate: float | None = None
+    """Chi-square threshold (3 dof) of the intruder tracker's innovation gate (e.g.
+    :data:`~muas.safety.tracking.CHI2_GATE_3DOF`); None: no gate (the paper's)."""
     control_prediction: ControlPrediction = "tracker"
     """Where the controller's intruder positions (over its 2–4 s horizon) come from:
     ``tracker``, a coordinated-turn extrapolation of the latest filtered state at the
@@ -86,6 +109,14 @@ class MonitorSettings:
             raise MuasInputError(
                 f"VO activation must be range or alert, got {self.vo_activation!r}"
             )
+        if self.intruder_sigma_m is not None and (
+            len(self.intruder_sigma_m) != 3 or not all(s > 0 for s in self.intruder_sigma_m)
+        ):
+            raise MuasInputError(
+                f"intruder sigma must be three values > 0 m, got {self.intruder_sigma_m}"
+            )
+        if self.innovation_gate is not None and not self.innovation_gate > 0:
+            raise MuasInputError(f"innovation gate must be > 0, got {self.innovation_gate}")
         for name in ("vo_range_m", "release_s", "tracking_gain", "jerk_sigma"):
             if not getattr(self, name) > 0:
                 raise MuasInputError(f"monitor {name} must be > 0, got {getattr(self, name)}")
@@ -110,7 +141,7 @@ class Decision:
     own_estimate: FloatArray
     """(6,) filtered UAV state."""
     intruder_estimate: FloatArray
-    """(6,) filtered intruder state."""
+    """(6,) filtered intruder state (NaN before its first measurement)."""
     control: ControlResult | None
     """The avoidance controller's answer (None in nominal mode)."""
     step_time_s: float
@@ -140,7 +171,8 @@ class SafetyMonitor:
         controller: the avoidance controller (None: never avoids, ``none``).
         settings: thresholds and ranges; the defaults are the paper's.
         rng: the risk estimator's random numbers.
-        trackers: makes one tracker per aircraft (default: Kalman at the control step).
+        trackers: makes one tracker per aircraft (default: Kalman at the control step; the
+            intruder's with ``settings.intruder_sigma_m`` and ``settings.innovation_gate``).
         estimator: the risk estimator (default: TDC with ``settings.tdc``).
         alerting: the alerting rule (default: P_total above ``settings.tdc.alert_threshold``).
         """
@@ -152,6 +184,7 @@ class SafetyMonitor:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         s = self.settings
         self.trackers = trackers or kalman_trackers(model.dt_s, s.noise_sigma_m, s.jerk_sigma)
+        self.intruder_trackers = trackers or self._default_intruder_trackers()
         self.estimator: RiskEstimator = estimator or TdcEstimator(s.tdc)
         self.alerting: AlertRule = alerting or ThresholdAlert(s.tdc.alert_threshold)
         ratio = predictor.step_s / model.dt_s
@@ -168,10 +201,28 @@ class SafetyMonitor:
             )
         self.reset()
 
+    def _default_intruder_trackers(self) -> TrackerFactory:
+        s = self.settings
+        if s.intruder_sigma_m is None and s.innovation_gate is None:
+            return kalman_trackers(self.model.dt_s, s.noise_sigma_m, s.jerk_sigma)
+
+        def make() -> Tracker:
+            return KalmanTracker(
+                self.model.dt_s,
+                s.noise_sigma_m,
+                s.jerk_sigma,
+                measurement_sigmas_m=s.intruder_sigma_m,
+                gate=s.innovation_gate,
+            )
+
+        return make
+
     def reset(self) -> None:
         """Forget everything (a new encounter)."""
         self._own = self.trackers()
-        self._intruder = self.trackers()
+        self._intruder = self.intruder_trackers()
+        self.nonfinite_forecasts = 0
+        """Assessments whose forecast or risk was not finite (each raised the alert)."""
         self.alerting.reset()
         length = (self.predictor.history - 1) * self._ratio + 1
         self._history: deque[FloatArray] = deque(maxlen=length)
@@ -184,6 +235,7 @@ class SafetyMonitor:
         self._forecast_t = math.nan
         self._forecast_path: FloatArray | None = None
         self._forecast_rmse: FloatArray | None = None
+        self._forecast_ok = True
         if self.controller is not None:
             self.controller.reset()
 
@@ -196,8 +248,13 @@ class SafetyMonitor:
             return False
         window = np.stack(list(self._history)[:: self._ratio], axis=1)  # (2, L, 3)
         forecast = self.predictor.forecast(window)
+        if not (np.all(np.isfinite(forecast.mean)) and np.all(np.isfinite(forecast.rmse))):
+            return self._forecast_failed()
         path, rmse = path_from_forecast(window, forecast)
         estimate = self.estimator.estimate(path[:1], rmse[:1], path[1:], rmse[1:], self.rng)
+        if not (np.isfinite(estimate.p_step[0]) and np.isfinite(estimate.p_total[0])):
+            return self._forecast_failed()
+        self._forecast_ok = True
         self._p_step = float(estimate.p_step[0])
         self._p_total = float(estimate.p_total[0])
         self._alert = self.alerting.update(estimate)
@@ -205,6 +262,19 @@ class SafetyMonitor:
         self._forecast_path = path[1]
         self._forecast_rmse = rmse[1]
         return True
+
+    def _forecast_failed(self) -> bool:
+        """A forecast or risk that is not finite: raise the alert (fail-safe, see the module
+        docstring), keep the last P values and forecast, count it. Not an assessment."""
+        self.nonfinite_forecasts += 1
+        self._alert = True
+        self._forecast_ok = False
+        return False
+
+    @property
+    def track_counts(self) -> TrackCounts:
+        """What the intruder's tracker did with its measurements in this encounter."""
+        return self._intruder.counts
 
     def intruder_prediction(self, t: float, intruder: FloatArray) -> FloatArray:
         """Intruder positions (N+1, 3) at t + k·Δt for the controller (see
@@ -236,7 +306,7 @@ class SafetyMonitor:
         horizon, with the nominal path at the forecast's steps from now."""
         if not getattr(self.controller, "uses_forecast", False):
             return None
-        if self._forecast_path is None or self._forecast_rmse is None:
+        if self._forecast_path is None or self._forecast_rmse is None or not self._forecast_ok:
             return None
         if not (
             np.all(np.isfinite(self._forecast_path)) and np.all(np.isfinite(self._forecast_rmse))
@@ -252,13 +322,30 @@ class SafetyMonitor:
             reference=self.path.states(t + offsets),
         )
 
+    @staticmethod
+    def _observe(tracker: Tracker, measurement: FloatArray | None, age_s: float) -> FloatArray:
+        if measurement is None:
+            return tracker.coast()
+        z = np.asarray(measurement, dtype=float)
+        return tracker.update(z) if age_s == 0.0 else tracker.update(z, age_s)
+
     def step(
-        self, t: float, own_measurement: FloatArray, intruder_measurement: FloatArray
+        self,
+        t: float,
+        own_measurement: FloatArray | None,
+        intruder_measurement: FloatArray | None,
+        intruder_age_s: float = 0.0,
     ) -> Decision:
-        """One control period: measured positions (3,) of both aircraft at time ``t`` (s)."""
+        """One control period at time ``t`` (s): measured positions (3,) of both aircraft.
+
+        A measurement may be missing (``None`` or NaN: that tracker coasts);
+        ``intruder_age_s`` is how long ago the intruder's measurement was valid (a delayed
+        report, fused at its time of validity and extrapolated to ``t``)."""
         started = time.perf_counter()
-        own = self._own.update(np.asarray(own_measurement, dtype=float))
-        intruder = self._intruder.update(np.asarray(intruder_measurement, dtype=float))
+        own = self._observe(self._own, own_measurement, 0.0)
+        intruder = self._observe(self._intruder, intruder_measurement, intruder_age_s)
+        if not self._intruder.started:
+            return self._untracked(t, own, started)
         self._history.append(np.stack([own[:3], intruder[:3]]))
         assessed = False
         if self._steps % self._ratio == 0:
@@ -308,5 +395,25 @@ class SafetyMonitor:
             own_estimate=own,
             intruder_estimate=intruder,
             control=result,
+            step_time_s=time.perf_counter() - started,
+        )
+
+    def _untracked(self, t: float, own: FloatArray, started: float) -> Decision:
+        """No intruder measurement yet: fly the nominal path, nothing to assess."""
+        kp = self.settings.tracking_gain
+        error = self.path.states(np.array([t]))[0] - own
+        accel = saturate_control(kp * error[:3] + 2 * math.sqrt(kp) * error[3:], self.model)
+        return Decision(
+            t=t,
+            mode=self._mode,
+            alert=self._alert,
+            p_step=self._p_step,
+            p_total=self._p_total,
+            assessed=False,
+            accel=accel,
+            vo_active=False,
+            own_estimate=own,
+            intruder_estimate=np.full(6, np.nan),
+            control=None,
             step_time_s=time.perf_counter() - started,
         )

@@ -12,6 +12,16 @@ The filter's predict/update steps are the kernels of :mod:`muas.prediction.ekf`
 rate. The EKF–LSTM tracking filter (:class:`muas.prediction.fusion.EkfLstmTracker`)
 runs at the predictor's step and is not used in the loop: its LSTM prior needs
 a 1 s history, while measurements arrive every 0.1 s.
+
+Sensors other than the paper's (docs/evaluation.md, "Sensors and faults"): a
+step without a measurement (``coast``, or a NaN measurement) is a prediction
+only; a report that carries its own age (ADS-B latency) is fused at its time of
+validity and the state extrapolated to now with the motion model; an optional
+chi-square gate rejects a measurement whose normalised innovation squared is
+above a threshold, and after ``restart_after`` rejections in a row the track is
+restarted from them (re-initiation from a straight-line fit through the rejected
+measurements: a gate must not lock a manoeuvring aircraft out for ever, and the
+old velocity is not trusted: an outlier the gate let through may have spoiled it).
 """
 
 from __future__ import annotations
@@ -27,6 +37,14 @@ from muas.control.kinematics import KinematicIntruder
 from muas.prediction.ekf import MEASUREMENT, STATE_SIZE, ca_transition, kf_predict, kf_update
 from muas.types import FloatArray
 
+CHI2_GATE_3DOF = 21.108
+"""The chi-square quantile 1 − 10⁻⁴ with 3 degrees of freedom
+(``scipy.stats.chi2.ppf(0.9999, 3)`` = 21.1075): a consistent filter rejects one
+honest measurement in 10 000."""
+
+RESTART_AFTER = 4
+"""Consecutive gate rejections after which the track is restarted at the measurement."""
+
 
 def jerk_noise(dt_s: float, jerk_sigma: float) -> FloatArray:
     """Q (9, 9) of a piecewise-constant jerk of standard deviation ``jerk_sigma`` (m/s³)."""
@@ -35,12 +53,35 @@ def jerk_noise(dt_s: float, jerk_sigma: float) -> FloatArray:
     return result
 
 
+@dataclass
+class TrackCounts:
+    """What a tracker did with its measurements (counted since its creation)."""
+
+    fused: int = 0
+    """Measurements fused."""
+    coasted: int = 0
+    """Steps predicted only (no measurement, a non-finite one, a rejected or stale one)."""
+    nonfinite: int = 0
+    """Measurements with a NaN or infinite coordinate, treated as missing."""
+    rejected: int = 0
+    """Measurements the innovation gate rejected."""
+    stale: int = 0
+    """Reports older than the last fused one (out of order), not fused."""
+    restarts: int = 0
+    """Track restarts after ``restart_after`` rejections in a row."""
+
+
 class Tracker(Protocol):
     """Filters one aircraft's position measurements at the control step."""
 
     @property
     def state(self) -> FloatArray:
-        """(9,) filtered [p, v, a]."""
+        """(9,) filtered [p, v, a] now."""
+        ...
+
+    @property
+    def started(self) -> bool:
+        """A measurement (or a known state) has started the track."""
         ...
 
     @property
@@ -48,12 +89,22 @@ class Tracker(Protocol):
         """(3, 3) covariance of the velocity estimate, (m/s)²."""
         ...
 
+    @property
+    def counts(self) -> TrackCounts:
+        """What the tracker did with its measurements."""
+        ...
+
     def start(self, position: FloatArray, velocity: FloatArray | None = None) -> None:
         """Initialise at a position (3,) m and, if known, a velocity (3,) m/s."""
         ...
 
-    def update(self, measurement: FloatArray) -> FloatArray:
-        """Fuse a position measurement (3,) m; returns the filtered [p, v] (6,)."""
+    def update(self, measurement: FloatArray, age_s: float = 0.0) -> FloatArray:
+        """One control step with a position measurement (3,) m valid ``age_s`` seconds
+        ago; returns the filtered [p, v] (6,) now."""
+        ...
+
+    def coast(self) -> FloatArray:
+        """One control step without a measurement; returns the predicted [p, v] (6,)."""
         ...
 
 
@@ -81,11 +132,31 @@ class KalmanTracker:
     state: FloatArray = field(default_factory=lambda: np.zeros(STATE_SIZE))
     covariance: FloatArray = field(default_factory=lambda: np.eye(STATE_SIZE))
     started: bool = False
+    measurement_sigmas_m: tuple[float, float, float] | None = None
+    """Per-axis σ (x, y, z) of the measurements, metres, where the axes differ (ADS-B: the
+    NACp's horizontal σ, the geometric-altitude σ); None: ``measurement_sigma_m`` on each."""
+    gate: float | None = None
+    """Chi-square threshold (3 degrees of freedom) on the normalised innovation squared
+    νᵀ S⁻¹ ν; a measurement above it is rejected and the track coasts. None: no gate (the
+    paper's filter)."""
+    restart_after: int = RESTART_AFTER
+    """After this many gate rejections in a row the track restarts from them."""
+    counts: TrackCounts = field(default_factory=TrackCounts)
 
     def __post_init__(self) -> None:
         self._f = ca_transition(self.dt_s)
         self._q = jerk_noise(self.dt_s, self.jerk_sigma)
-        self._r = (max(self.measurement_sigma_m, 1e-3) ** 2) * np.eye(3)
+        if self.measurement_sigmas_m is None:
+            self._r = (max(self.measurement_sigma_m, 1e-3) ** 2) * np.eye(3)
+        else:
+            self._r = np.diag([max(s, 1e-3) ** 2 for s in self.measurement_sigmas_m])
+        # The filter just after its latest fused measurement, at that measurement's time
+        # of validity, and the time since then (a delayed report is fused there).
+        self._fused: tuple[FloatArray, FloatArray] = (self.state, self.covariance)
+        self._since_fused_s = 0.0
+        # The rejected measurements since the last fused one: (time of validity after
+        # the last fused one's, s; position).
+        self._streak: list[tuple[float, FloatArray]] = []
 
     def start(self, position: FloatArray, velocity: FloatArray | None = None) -> None:
         """Initialise at a measured position (and a known velocity, if any)."""
@@ -95,21 +166,108 @@ class KalmanTracker:
         if velocity is not None:
             self.state[3:6] = velocity
             velocity_var = 1.0
-        self.covariance = np.diag(
-            [self.measurement_sigma_m**2 + 1e-6] * 3 + [velocity_var] * 3 + [25.0] * 3
-        )
+        if self.measurement_sigmas_m is None:
+            position_var = [self.measurement_sigma_m**2 + 1e-6] * 3
+        else:
+            position_var = [s**2 + 1e-6 for s in self.measurement_sigmas_m]
+        self.covariance = np.diag(position_var + [velocity_var] * 3 + [25.0] * 3)
         self.started = True
+        self._fused = (self.state, self.covariance)
+        self._since_fused_s = 0.0
+        self._streak = []
 
-    def update(self, measurement: FloatArray) -> FloatArray:
-        """Fuse a position measurement (3,); returns the filtered state [p, v] (6,)."""
+    def _predict(
+        self, x: FloatArray, p: FloatArray, step_s: float
+    ) -> tuple[FloatArray, FloatArray]:
+        if step_s <= 0.0:
+            return x, p
+        xs, ps = kf_predict(x[None], p, ca_transition(step_s), jerk_noise(step_s, self.jerk_sigma))
+        return xs[0], ps
+
+    def coast(self) -> FloatArray:
+        """No measurement this step: predict one step (the covariance grows)."""
+        self.counts.coasted += 1
+        if self.started:
+            x, p = kf_predict(self.state[None], self.covariance, self._f, self._q)
+            self.state, self.covariance = x[0], p
+            self._since_fused_s += self.dt_s
+        return self.position_velocity
+
+    def update(self, measurement: FloatArray, age_s: float = 0.0) -> FloatArray:
+        """Fuse a position measurement (3,) valid ``age_s`` s ago; returns [p, v] (6,) now.
+
+        A non-finite measurement is a missing one (the track coasts). Without a gate and
+        with no age this is exactly the paper's filter step (predict Δt, update)."""
         z = np.asarray(measurement, dtype=float)
+        if z.shape != (3,) or not np.all(np.isfinite(z)):
+            self.counts.nonfinite += 1
+            return self.coast()
         if not self.started:
             self.start(z)
+            self.counts.fused += 1
+            self._extrapolate(age_s)
             return self.position_velocity
-        x, p = kf_predict(self.state[None], self.covariance, self._f, self._q)
-        x, p = kf_update(x, p, z[None], MEASUREMENT, self._r)
-        self.state, self.covariance = x[0], p
+        if age_s == 0.0 and self.gate is None:
+            x, p = kf_predict(self.state[None], self.covariance, self._f, self._q)
+            x, p = kf_update(x, p, z[None], MEASUREMENT, self._r)
+            self.state, self.covariance = x[0], p
+            self._fused, self._since_fused_s = (self.state, self.covariance), 0.0
+            self.counts.fused += 1
+            return self.position_velocity
+        # From the last fused measurement's time of validity to this one's.
+        gap_s = self._since_fused_s + self.dt_s - age_s
+        if gap_s < -1e-9:
+            self.counts.stale += 1
+            return self.coast()
+        x, p = self._predict(*self._fused, max(gap_s, 0.0))
+        innovation = z - x[:3]
+        spread = p[:3, :3] + self._r
+        nis = float(innovation @ np.linalg.solve(spread, innovation))
+        if self.gate is not None and nis > self.gate:
+            self._streak.append((max(gap_s, 0.0), z))
+            if len(self._streak) < self.restart_after:
+                self.counts.rejected += 1
+                return self.coast()
+            self._restart(age_s)
+            return self.position_velocity
+        self._streak = []
+        xs, p = kf_update(x[None], p, z[None], MEASUREMENT, self._r)
+        self._fused, self._since_fused_s = (xs[0], p), 0.0
+        self.counts.fused += 1
+        self.state, self.covariance = xs[0], p
+        self._extrapolate(age_s)
         return self.position_velocity
+
+    def _extrapolate(self, age_s: float) -> None:
+        """From the fused state at the report's time of validity to now, ``age_s`` later."""
+        self.state, self.covariance = self._predict(self.state, self.covariance, age_s)
+        self._since_fused_s = age_s
+
+    def _restart(self, age_s: float) -> None:
+        """Re-initiate from the streak of rejected measurements (the latest ``age_s`` old):
+        a least-squares straight line through them gives the position at the latest one's
+        time of validity and the velocity, with their variances; no acceleration."""
+        times = np.array([time for time, _ in self._streak])
+        points = np.stack([point for _, point in self._streak])
+        variance = np.diag(self._r)
+        centre = times.mean()
+        spread = float(np.sum((times - centre) ** 2))
+        if spread > 1e-12:
+            velocity = ((times - centre) @ (points - points.mean(axis=0))) / spread
+            lever = times[-1] - centre
+            position = points.mean(axis=0) + velocity * lever
+            position_var = variance * (1.0 / len(times) + lever**2 / spread)
+            velocity_var = variance / spread
+        else:
+            velocity, position = np.zeros(3), points[-1]
+            position_var, velocity_var = variance, np.full(3, 100.0**2)
+        self.start(position)
+        self.state[3:6] = velocity
+        self.covariance = np.diag(np.concatenate([position_var, velocity_var, np.full(3, 25.0)]))
+        self._fused = (self.state, self.covariance)
+        self.counts.restarts += 1
+        self.counts.fused += 1
+        self._extrapolate(age_s)
 
     @property
     def position_velocity(self) -> FloatArray:

@@ -6,6 +6,11 @@ the noise level: every method meets the same measurement noise). So the rows
 are identical whichever executor and job count. Finished runs are appended
 to ``runs.checkpoint.jsonl`` as they arrive; a campaign started again on the
 same folder with the same settings runs only what is missing.
+
+The intruder's sensor (``sensor``, default the paper's white noise) and the
+faults (``faults``, default none) are campaign settings: every run of the
+campaign uses them, and they are part of the fingerprint (left out at their
+defaults, so a campaign folder of an earlier version still resumes).
 """
 
 from __future__ import annotations
@@ -31,9 +36,11 @@ from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
 from muas.prediction.registry import is_learned
 from muas.simulation.encounters import Encounter, EncounterSampler, SuiteSettings
+from muas.simulation.faults import NO_FAULT, FaultSettings
 from muas.simulation.methods import Method, in_loop_predictor, parse_method, resolve_method
 from muas.simulation.metrics import WELL_CLEAR_NAMES, WellClear
-from muas.simulation.run import simulate
+from muas.simulation.run import simulate, surveillance
+from muas.simulation.sensors import Sensor, WhiteSensor
 from muas.simulation.suites import TrafficSampler, TrafficSuiteSettings
 from muas.simulation.wiring import SimulationSettings
 
@@ -67,6 +74,11 @@ class CampaignSettings:
     """Which loss-of-well-clear definition the DAA table reports (every run records all)."""
     risk_ratios: bool = False
     """Risk ratios against ``none`` are asked for: a method with base ``none`` must be flown."""
+    sensor: Sensor = field(default_factory=WhiteSensor)
+    """How the intruder is seen (:mod:`muas.simulation.sensors`): ``WhiteSensor()`` (the
+    paper's, σ = the noise level) or ``AdsbSensor()``; the UAV's navigation is white."""
+    faults: FaultSettings | None = None
+    """Faults drawn per run (:mod:`muas.simulation.faults`); None: no faults."""
 
     @property
     def suite_name(self) -> str:
@@ -105,6 +117,16 @@ class CampaignSettings:
         """What must match for a resumed campaign to continue this one."""
         data = asdict(self)
         data.pop("encounters")  # more encounters may be added to a finished campaign
+        # Settings added after the fingerprint's format was fixed are left out at their
+        # defaults: a folder of an earlier version (white sensor, no faults) still resumes.
+        if isinstance(self.sensor, WhiteSensor) and self.sensor == WhiteSensor():
+            data.pop("sensor")
+        if self.faults is None:
+            data.pop("faults")
+        monitor = data["simulation"]["monitor"]
+        for key in ("intruder_sigma_m", "innovation_gate"):
+            if monitor.get(key) is None:
+                monitor.pop(key, None)
         result: dict[str, Any] = json.loads(json.dumps(data, default=str))
         return result
 
@@ -122,6 +144,10 @@ class Task:
     settings: SimulationSettings
     solver: str
     model_dir: str | None
+    sensor: Sensor = field(default_factory=WhiteSensor)
+    """How the intruder is seen."""
+    faults: FaultSettings | None = None
+    """Faults drawn per run (None: none)."""
 
     @property
     def key(self) -> tuple[str, float, str]:
@@ -161,13 +187,32 @@ def run_task(task: Task) -> dict[str, Any]:
             task.seed,
             task.settings,
             task.solver,
+            sensor=task.sensor,
+            faults=task.faults,
         )
         row.update(record.metrics)
         row["error"] = None
     except Exception as error:  # recorded, counted and reported; the campaign goes on
         log.debug("run %s failed:\n%s", task.key, traceback.format_exc())
         row["error"] = f"{type(error).__name__}: {error}"
+        if task.faults is not None:
+            row.update(_planned_fault(task))
     return row
+
+
+def _planned_fault(task: Task) -> dict[str, Any]:
+    """The fault a failed run had drawn (a failed run still counts in its fault's row)."""
+    try:
+        fault = surveillance(
+            task.encounter, task.noise_sigma_m, task.seed, task.sensor, task.faults
+        ).fault
+    except Exception:  # the failure was here: no fault to report
+        return {}
+    return {
+        "fault": NO_FAULT if fault is None else fault.kind,
+        "fault_start_s": None if fault is None else fault.start_s,
+        "fault_end_s": None if fault is None else fault.end_s,
+    }
 
 
 def make_tasks(settings: CampaignSettings, dataset: TrajectoryTable | None) -> list[Task]:
@@ -189,6 +234,8 @@ def make_tasks(settings: CampaignSettings, dataset: TrajectoryTable | None) -> l
             settings.simulation,
             settings.solver,
             settings.model_dir,
+            settings.sensor,
+            settings.faults,
         )
         for i, encounter in enumerate(encounters)
         for sigma in settings.noise_levels

@@ -10,12 +10,16 @@ From ``runs.parquet`` rows (one per run, with the events of
   interval: encounters are resampled with replacement (:data:`BOOTSTRAP_RESAMPLES`
   times, a fixed seed), each resample keeping both runs of an encounter
   together; the ratio of the resampled event counts is taken, x/0 as +inf and
-  0/0 left out;
+  0/0 left out; when the method had no event at all (the bootstrap would give
+  [0, 0]) the upper end is the Clopper–Pearson upper bound of its rate over
+  the rate of ``none``;
 * the nuisance-alert rate: alerts among the encounters whose ``none`` run had
   no NMAC;
 * from the ``none`` runs, the Brier score and a reliability table of the in-loop
   P_total of every assessment against whether the unmitigated encounter came
-  within D_s (3-D, continuously) over the window that assessment covers.
+  within D_s (3-D, continuously) over the window that assessment covers;
+* with faults (``--faults``), the same rates per fault kind (:func:`daa_fault_table`,
+  ``daa_faults.csv``): how much safety each fault costs.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import pandas as pd
 from scipy.stats import binomtest
 
 from muas.errors import MuasInputError
+from muas.simulation.faults import FAULT_KINDS, NO_FAULT
 from muas.simulation.metrics import WellClear
 
 BOOTSTRAP_RESAMPLES = 2000
@@ -85,6 +90,12 @@ def paired_risk_ratio(
     if n == 0 or b.sum() == 0:
         return math.nan, math.nan, math.nan
     ratio = float(a.sum() / b.sum())
+    if a.sum() == 0:
+        # Every resample has no event either: the bootstrap would say [0, 0]. The upper
+        # end is then the exact (Clopper–Pearson) upper bound of the method's rate over
+        # the observed rate of ``none``.
+        upper = clopper_pearson(0, n, confidence)[1]
+        return 0.0, 0.0, float(upper / (b.sum() / n))
     rng = np.random.default_rng(seed)
     picks = rng.integers(0, n, size=(resamples, n))
     top, bottom = a[picks].sum(axis=1), b[picks].sum(axis=1)
@@ -181,6 +192,99 @@ def daa_table(
     table = pd.DataFrame(rows)
     columns = list(DAA_COLUMNS) + [c for c in table.columns if c not in DAA_COLUMNS]
     return table[columns]
+
+
+FAULT_COLUMNS = (
+    "noise",
+    "method",
+    "fault",
+    "n",
+    "collision_pct",
+    "nmac_pct",
+    "lowc_pct",
+    "failed_runs",
+)
+"""The first columns of daa_faults.csv; intervals and counts follow."""
+
+
+def daa_fault_table(runs: pd.DataFrame, well_clear: WellClear = "suas") -> pd.DataFrame:
+    """One row per (noise, method, fault kind) of a faulted campaign: ``n`` completed runs,
+    collision / NMAC / LoWC / alert rates in % with Clopper–Pearson 95 % intervals, the
+    failed runs, and the means per run of ``missing_measurements``,
+    ``rejected_measurements``, ``track_restarts`` and ``nonfinite_forecasts``. ``fault``
+    ``none`` is the runs that drew no fault (the same campaign's baseline). Empty when
+    the runs have no ``fault`` column (no faults)."""
+    if "fault" not in runs:
+        return pd.DataFrame(columns=list(FAULT_COLUMNS))
+    lowc = lowc_column(well_clear)
+    kinds = [NO_FAULT, *FAULT_KINDS]
+    order = list(dict.fromkeys(runs["method"]))
+    rows: list[dict[str, Any]] = []
+    for noise, at_noise in runs.groupby("noise", sort=True):
+        for method in order:
+            of_method = at_noise[at_noise["method"] == method]
+            for kind in kinds:
+                cell = of_method[of_method["fault"] == kind]
+                if cell.empty:
+                    continue
+                ok = cell[cell["error"].isna()]
+                row: dict[str, Any] = {
+                    "noise": float(noise),  # type: ignore[arg-type]
+                    "method": method,
+                    "fault": kind,
+                    "n": len(ok),
+                }
+                for key, column in (("collision", "collision"), ("nmac", "nmac"), ("lowc", lowc)):
+                    pct, lo, hi = _rate(_flag(ok, column))
+                    row[f"{key}_pct"], row[f"{key}_lo_pct"], row[f"{key}_hi_pct"] = pct, lo, hi
+                row["failed_runs"] = int(len(cell) - len(ok))
+                pct, lo, hi = _rate(ok["alert_time_s"].notna())
+                row["alert_pct"], row["alert_lo_pct"], row["alert_hi_pct"] = pct, lo, hi
+                for column in (
+                    "missing_measurements",
+                    "rejected_measurements",
+                    "track_restarts",
+                    "nonfinite_forecasts",
+                ):
+                    values = pd.to_numeric(ok.get(column), errors="coerce")
+                    row[f"mean_{column}"] = float(values.mean()) if len(ok) else math.nan
+                row["well_clear"] = well_clear
+                rows.append(row)
+    table = pd.DataFrame(rows)
+    if table.empty:
+        return pd.DataFrame(columns=list(FAULT_COLUMNS))
+    columns = list(FAULT_COLUMNS) + [c for c in table.columns if c not in FAULT_COLUMNS]
+    return table[columns]
+
+
+def daa_fault_markdown(table: pd.DataFrame) -> str:
+    """The per-fault section of daa.md (empty without faults)."""
+    if table.empty:
+        return ""
+    lines = [
+        "",
+        "## Per fault (`--faults`)",
+        "",
+        "Rates in % with Clopper–Pearson 95 % intervals over the runs that drew each fault "
+        "(`none`: the runs that drew none). Means per run of the intruder measurements "
+        "missing and rejected by the innovation gate, and of the non-finite forecasts.",
+        "",
+        "| σ (m) | method | fault | n | collision % | NMAC % | LoWC % | alert % | missing "
+        "| rejected | non-finite forecasts | failed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in table.to_dict("records"):
+        rate = {
+            key: _interval(r[f"{key}_pct"], r[f"{key}_lo_pct"], r[f"{key}_hi_pct"])
+            for key in ("collision", "nmac", "lowc", "alert")
+        }
+        lines.append(
+            f"| {r['noise']:g} | {r['method']} | {r['fault']} | {r['n']} | {rate['collision']} "
+            f"| {rate['nmac']} | {rate['lowc']} | {rate['alert']} "
+            f"| {r['mean_missing_measurements']:.1f} | {r['mean_rejected_measurements']:.1f} "
+            f"| {r['mean_nonfinite_forecasts']:.1f} | {r['failed_runs']} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def risk_ratio_convergence(
@@ -377,7 +481,10 @@ __all__ = [
     "BOOTSTRAP_RESAMPLES",
     "BOOTSTRAP_SEED",
     "DAA_COLUMNS",
+    "FAULT_COLUMNS",
     "clopper_pearson",
+    "daa_fault_markdown",
+    "daa_fault_table",
     "daa_markdown",
     "daa_table",
     "lowc_column",

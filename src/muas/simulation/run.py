@@ -1,9 +1,16 @@
-"""One closed-loop run: fly an encounter with a method at a noise level, and score it."""
+"""One closed-loop run: fly an encounter with a method at a noise level, and score it.
+
+The intruder is seen through a sensor (:mod:`muas.simulation.sensors`: the paper's
+white noise by default, or ADS-B) and a run may draw a fault
+(:mod:`muas.simulation.faults`, off by default). With the white sensor and no
+faults a run is exactly the paper's closed loop (the same rows as before either
+existed).
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -13,7 +20,16 @@ from muas.control import step_state, uav_preset
 from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
+from muas.safety import SafetyMonitor
 from muas.simulation.encounters import Encounter
+from muas.simulation.faults import (
+    NO_FAULT,
+    FailingPredictor,
+    Fault,
+    FaultSettings,
+    apply_fault,
+    draw_fault,
+)
 from muas.simulation.methods import Method
 from muas.simulation.metrics import (
     NMAC_HORIZONTAL_M,
@@ -23,6 +39,13 @@ from muas.simulation.metrics import (
     first_loss_of_well_clear_s,
     first_time_inside,
     window_minimum_m,
+)
+from muas.simulation.sensors import (
+    AdsbSensor,
+    IntruderReports,
+    Sensor,
+    WhiteSensor,
+    intruder_reports,
 )
 from muas.simulation.wiring import SimulationSettings, build_monitor
 from muas.types import FloatArray
@@ -176,6 +199,50 @@ def run_metrics(
     }
 
 
+@dataclass(frozen=True)
+class Surveillance:
+    """What a run measures, fixed before it flies (the same for every method)."""
+
+    t: FloatArray
+    """(T+1,) s."""
+    noise: FloatArray
+    """(T+1, 2, 3) white measurement noise of the UAV (row 0) and the intruder (row 1), m."""
+    reports: IntruderReports
+    """The intruder's reports, the fault applied."""
+    fault: Fault | None
+    process_rng: np.random.Generator
+    risk_rng: np.random.Generator
+
+
+def surveillance(
+    encounter: Encounter,
+    noise_sigma_m: float,
+    seed: int,
+    sensor: Sensor,
+    faults: FaultSettings | None,
+) -> Surveillance:
+    """The run's random streams, noise, intruder reports and fault from its seed.
+
+    ``SeedSequence(seed).spawn(5)``: noise, process noise, risk, sensor, fault (the first
+    three children of spawn(5) are spawn(3)'s: the paper's streams are unchanged)."""
+    noise_rng, process_rng, risk_rng, sensor_rng, fault_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(5)
+    )
+    steps = encounter.steps
+    t: FloatArray = np.arange(steps + 1, dtype=np.float64) * encounter.dt_s
+    noise = (
+        noise_rng.normal(0.0, noise_sigma_m, (steps + 1, 2, 3))
+        if noise_sigma_m > 0
+        else np.zeros((steps + 1, 2, 3))
+    )
+    reports = intruder_reports(sensor, t, encounter.intruder_positions, noise[:, 1], sensor_rng)
+    fault: Fault | None = None
+    if faults is not None:
+        fault = draw_fault(faults, t, encounter.unmitigated_cpa_s, reports, fault_rng)
+        reports = apply_fault(fault, reports, t)
+    return Surveillance(t, noise, reports, fault, process_rng, risk_rng)
+
+
 def simulate(
     encounter: Encounter,
     method: Method,
@@ -184,25 +251,39 @@ def simulate(
     seed: int,
     settings: SimulationSettings | None = None,
     solver: str = "osqp",
+    sensor: Sensor | None = None,
+    faults: FaultSettings | None = None,
 ) -> RunRecord:
-    """Fly ``encounter`` closed-loop (SPEC §7). Seeds: noise and process noise come from
-    ``seed`` alone, so every method meets the same measurements (paired comparisons)."""
+    """Fly ``encounter`` closed-loop (SPEC §7). Seeds: noise, process noise, the sensor's
+    and the fault's random numbers come from ``seed`` alone, so every method meets the
+    same measurements, reports and fault (paired comparisons).
+
+    ``sensor`` (default :class:`WhiteSensor`): how the intruder is seen; the UAV's own
+    navigation is always white noise of σ = ``noise_sigma_m`` at every step. ``faults``
+    (default None: none): the run draws at most one fault. Either one adds the keys of
+    :func:`robustness_metrics` to the run's metrics."""
     settings = settings or SimulationSettings()
+    sensor = sensor or WhiteSensor()
     model = uav_preset(encounter.preset)
     if not math.isclose(model.dt_s, encounter.dt_s):
         raise MuasInputError(
             f"encounter step {encounter.dt_s} s differs from the UAV's {model.dt_s} s"
         )
-    noise_rng, process_rng, risk_rng = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
+    seen = surveillance(encounter, noise_sigma_m, seed, sensor, faults)
+    process_rng, risk_rng = seen.process_rng, seen.risk_rng
+    t, noise, reports, fault = seen.t, seen.noise, seen.reports, seen.fault
+    steps = encounter.steps
+    robust = isinstance(sensor, AdsbSensor) or faults is not None
+    if robust:
+        settings = _robust_settings(settings, sensor, faults)
+    failing = (
+        FailingPredictor(predictor) if fault is not None and fault.kind == "predictor" else None
     )
     path = encounter.nominal
     monitor = build_monitor(
-        method, predictor, model, path, noise_sigma_m, risk_rng, settings, solver
+        method, failing or predictor, model, path, noise_sigma_m, risk_rng, settings, solver
     )
     model = monitor.model
-    steps = encounter.steps
-    t: FloatArray = np.arange(steps + 1, dtype=np.float64) * encounter.dt_s
     state = np.concatenate([encounter.own_position, encounter.own_velocity])
     monitor.start(state)
     own = np.empty((steps + 1, 6))
@@ -217,13 +298,22 @@ def simulate(
     step_time = np.full(steps + 1, np.nan)
     modes: list[str] = []
     fallbacks = 0
+    forced_solves = 0
+    solver_fault = fault is not None and fault.kind == "solver"
     for i in range(steps + 1):
-        noise = (
-            noise_rng.normal(0.0, noise_sigma_m, (2, 3)) if noise_sigma_m > 0 else np.zeros((2, 3))
-        )
+        if solver_fault and monitor.controller is not None:
+            assert fault is not None
+            # RiskMpcController and PlanningController both have this hook.
+            setattr(monitor.controller, "force_failure", fault.active(float(t[i])))  # noqa: B010
+        if failing is not None:
+            assert fault is not None
+            failing.failing = fault.active(float(t[i]))
+        intruder_measurement = reports.position[i] if reports.delivered[i] else None
         decision = monitor.step(
-            float(t[i]), own[i, :3] + noise[0], encounter.intruder_positions[i] + noise[1]
+            float(t[i]), own[i, :3] + noise[i, 0], intruder_measurement, float(reports.age_s[i])
         )
+        if solver_fault and decision.control is not None and monitor.controller is not None:
+            forced_solves += int(getattr(monitor.controller, "force_failure", False))
         p_step[i], p_total[i] = decision.p_step, decision.p_total
         assessed[i] = decision.assessed
         alert[i] = decision.alert
@@ -267,6 +357,8 @@ def simulate(
             tdc.steps_needed * predictor.step_s,
         )
     )
+    if robust:
+        metrics.update(robustness_metrics(sensor, fault, reports, monitor, forced_solves))
     return RunRecord(
         t,
         own,
@@ -284,6 +376,51 @@ def simulate(
         distance_violation,
         vo_violation,
     )
+
+
+def _robust_settings(
+    settings: SimulationSettings, sensor: Sensor, faults: FaultSettings | None
+) -> SimulationSettings:
+    """The monitor's settings for this sensor: the intruder tracker's R from the sensor,
+    and its innovation gate (the sensor's, else the faults' when faults are on)."""
+    gate = sensor.innovation_gate
+    if gate is None and faults is not None:
+        gate = faults.innovation_gate
+    sigma = sensor.sigmas_m if isinstance(sensor, AdsbSensor) else None
+    monitor = replace(settings.monitor, intruder_sigma_m=sigma, innovation_gate=gate)
+    return replace(settings, monitor=monitor)
+
+
+def robustness_metrics(
+    sensor: Sensor,
+    fault: Fault | None,
+    reports: IntruderReports,
+    monitor: SafetyMonitor,
+    forced_solves: int,
+) -> dict[str, Any]:
+    """The sensor and fault of a run and what the monitor did with them.
+
+    Keys: ``sensor``, ``sensor_latency_s``, ``fault`` (a kind, or ``none``),
+    ``fault_start_s``, ``fault_end_s`` (None without a fault), ``reports`` (intruder
+    reports delivered), ``missing_measurements`` (reports due but not delivered, and
+    delivered ones that were NaN), ``rejected_measurements`` (by the innovation gate),
+    ``stale_measurements``, ``track_restarts``, ``nonfinite_forecasts`` (each raised the
+    alert) and ``forced_solver_failures`` (solves failed by the solver fault)."""
+    counts = monitor.track_counts
+    return {
+        "sensor": sensor.name,
+        "sensor_latency_s": float(reports.latency_s),
+        "fault": NO_FAULT if fault is None else fault.kind,
+        "fault_start_s": None if fault is None else float(fault.start_s),
+        "fault_end_s": None if fault is None else float(fault.end_s),
+        "reports": int(reports.delivered.sum()),
+        "missing_measurements": int((reports.due & ~reports.delivered).sum()) + counts.nonfinite,
+        "rejected_measurements": int(counts.rejected),
+        "stale_measurements": int(counts.stale),
+        "track_restarts": int(counts.restarts),
+        "nonfinite_forecasts": int(monitor.nonfinite_forecasts),
+        "forced_solver_failures": int(forced_solves),
+    }
 
 
 def record_table(record: RunRecord) -> TrajectoryTable:

@@ -34,6 +34,12 @@ def table3(runs: pd.DataFrame) -> pd.DataFrame:
     separation (the paper's "minimum distance"); ``mean_collision_prob_pct`` the
     mean over runs of each run's mean P_c, in percent.
     """
+    # A campaign whose runs all failed has error rows only: its metric columns are absent.
+    metrics = (
+        "success", "min_distance_m", "min_distance_3d_m", "mean_collision_prob", "alert_time_s",
+        "max_deviation_m", "extra_distance_m", "mean_solve_ms", "max_solve_ms", "fallbacks",
+    )  # fmt: skip
+    runs = runs.assign(**{name: math.nan for name in metrics if name not in runs.columns})
     rows = []
     order = list(dict.fromkeys(runs["method"]))
     for (noise, method), cell in runs.groupby(["noise", "method"], sort=False):
