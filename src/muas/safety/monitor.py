@@ -380,9 +380,7 @@ class SafetyMonitor:
             result = self.controller.solve(problem)
             accel = result.accel
         else:
-            kp = s.tracking_gain
-            error = reference[0] - own
-            accel = saturate_control(kp * error[:3] + 2 * math.sqrt(kp) * error[3:], self.model)
+            accel = self._follow_path(reference[0], own)
         return Decision(
             t=t,
             mode=self._mode,
@@ -398,11 +396,18 @@ class SafetyMonitor:
             step_time_s=time.perf_counter() - started,
         )
 
+    def _follow_path(self, reference: FloatArray, own: FloatArray) -> FloatArray:
+        """The nominal path-following law a = k_p Δp + 2√k_p Δv, saturated (3,) m/s²."""
+        kp = self.settings.tracking_gain
+        error = reference - own
+        accel: FloatArray = saturate_control(
+            kp * error[:3] + 2 * math.sqrt(kp) * error[3:], self.model
+        )
+        return accel
+
     def _untracked(self, t: float, own: FloatArray, started: float) -> Decision:
         """No intruder measurement yet: fly the nominal path, nothing to assess."""
-        kp = self.settings.tracking_gain
-        error = self.path.states(np.array([t]))[0] - own
-        accel = saturate_control(kp * error[:3] + 2 * math.sqrt(kp) * error[3:], self.model)
+        accel = self._follow_path(self.path.states(np.array([t]))[0], own)
         return Decision(
             t=t,
             mode=self._mode,
