@@ -8,8 +8,9 @@ what the loop predicts, in two layers:
    QP at the predictor's step (1 s) over its horizon (20 s). The intruder's
    positions are the in-loop forecast (moved to start at the tracker's current
    estimate); the separation row at step k is a chance constraint whose margin
-   grows with the forecast's spread: ‖p_A,k − p_B,k‖ ≥ d_min + z_(1−δ)·σ_k, with
-   σ_k the forecast's RMSE(t) (per axis) and δ = ``plan_delta``. The cost is the
+   grows with the forecast's spread: ‖p_A,k − p_B,k‖ ≥ d_plan + z_(1−δ)·σ_k, with
+   σ_k the forecast's RMSE(t) (per axis), d_plan = ``plan_separation_m`` and δ =
+   ``plan_delta`` (the margin capped at ``max_margin_m``). The cost is the
    UAV model's tracking cost to its nominal path, so the plan leaves the path
    only as far and as long as the forecast requires, with horizontal and
    vertical freedom within the preset's limits.
@@ -214,12 +215,12 @@ class RiskMpcController:
         h = len(forecast.positions) - 1
         step = forecast.step_s
         offsets: FloatArray = np.arange(h + 1, dtype=np.float64) * step
-        made = offsets  # forecast times after it was made
+        # The forecast's samples are at ``offsets`` after it was made; now is ``age_s`` later.
         query = forecast.age_s + offsets
-        intruder = _interpolate(made, forecast.positions, query)
+        intruder = _interpolate(offsets, forecast.positions, query)
         # Start at the tracker's current estimate (the forecast is up to 1 s old).
         intruder = intruder + (problem.intruder_positions[0] - intruder[0])
-        spread = np.interp(query, made, forecast.spread_m)
+        spread = np.interp(query, offsets, forecast.spread_m)
         extra = max(self.risk.plan_separation_m - self.settings.d_min_m, 0.0)
         margin = extra + np.minimum(self._z * spread[1:], self.risk.max_margin_m)
         reference = forecast.reference

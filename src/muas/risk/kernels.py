@@ -76,28 +76,9 @@ def cone_conflicts(
     """
     n_batch, n_trials, n_levels, _ = xi_a.shape
     out = np.zeros((n_batch, n_trials), dtype=np.bool_)
-    pairs_i = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
-    pairs_j = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
-    counts = np.zeros(n_batch, dtype=np.int64)
-    needed_a = np.zeros((n_batch, n_levels), dtype=np.bool_)
-    needed_b = np.zeros((n_batch, n_levels), dtype=np.bool_)
+    pairs_i, pairs_j, counts, needed_a, needed_b = _candidate_pairs(candidates, aligned)
     points_a = np.zeros((n_levels, 3))
     points_b = np.zeros((n_levels, 3))
-    for b in range(n_batch):
-        for i in range(n_levels):
-            for j in range(n_levels):
-                if candidates[b, i, j]:
-                    pairs_i[b, counts[b]] = i
-                    pairs_j[b, counts[b]] = j
-                    counts[b] += 1
-                    needed_a[b, i] = True
-                    needed_b[b, j] = True
-        if aligned:
-            # A segment ending at level i also starts at level i - 1.
-            for i in range(n_levels - 1, 0, -1):
-                if needed_a[b, i]:
-                    needed_a[b, i - 1] = True
-                    needed_b[b, i - 1] = True
     for flat in range(n_batch * n_trials):
         b = flat // n_trials
         t = flat % n_trials
@@ -125,16 +106,10 @@ def cone_conflicts(
             out[b, t] = _segments_conflict(
                 vertex_a[b], vertex_b[b], points_a, points_b, candidates[b], limit_sq
             )
-            continue
-        for m in range(counts[b]):
-            i = pairs_i[b, m]
-            j = pairs_j[b, m]
-            dx = points_a[i, 0] - points_b[j, 0]
-            dy = points_a[i, 1] - points_b[j, 1]
-            dz = points_a[i, 2] - points_b[j, 2]
-            if dx * dx + dy * dy + dz * dz < limit_sq:
-                out[b, t] = True
-                break
+        else:
+            out[b, t] = _pairs_conflict(
+                points_a, points_b, pairs_i[b], pairs_j[b], counts[b], limit_sq
+            )
     return out
 
 
