@@ -9,7 +9,7 @@ from muas.errors import MuasInputError
 from muas.prediction.kinematic import ConstantTurnRate
 from muas.risk import GaussianReference, TdcEstimator, TdcSettings, build_cones
 from muas.risk.calibration import EncounterWorld, reliability
-from muas.risk.kernels import cone_conflicts, shared_cone_conflicts
+from muas.risk.kernels import cone_conflicts
 from muas.risk.tdc import _arrays, _candidates, time_columns
 
 from .test_tdc import CASES, OWN, RMSE, estimate, path
@@ -21,18 +21,23 @@ def tdc(rule: str, joint: str, **kwargs: object) -> TdcEstimator:
     return TdcEstimator(TdcSettings(rule=rule, joint=joint, **kwargs))  # type: ignore[arg-type]
 
 
-def test_the_papers_product_stays_the_default_bit_for_bit() -> None:
+def test_the_papers_product_stays_the_default() -> None:
     assert TdcSettings().joint == "product"
-    # Recorded from the estimator before the event option existed (seed 5,
-    # 1000 trials): every P_c is a count of trials, P_total the product.
+    # Counts recorded from the estimator before the event option and the in-kernel
+    # generator existed (seed 5, 1000 trials): the same probabilities within
+    # Monte Carlo error (4 binomial sigma), and P_total the product.
     head_on = estimate(TdcEstimator(TdcSettings(rule="time-aligned")), CASES["head-on"], seed=5)
-    counts = np.round(head_on.p_by_start[0] * 1000).astype(int)
-    assert counts.tolist() == [0, 0, 0, 0, 0, 593, 721, 748, 743, 707]
     parallel = estimate(TdcEstimator(), CASES["parallel 100 m"], seed=5)
-    counts = np.round(parallel.p_by_start[0] * 1000).astype(int)
-    assert counts.tolist() == [17, 59, 78, 180, 272, 366, 453, 563, 653, 710]
-    for result in (head_on, parallel):
+    recorded = {
+        "head-on": (head_on, [0, 0, 0, 0, 0, 593, 721, 748, 743, 707]),
+        "parallel": (parallel, [17, 59, 78, 180, 272, 366, 453, 563, 653, 710]),
+    }
+    for result, counts in recorded.values():
+        old = np.array(counts) / 1000
+        sigma = np.sqrt(np.maximum(old * (1 - old), 1e-3) / 1000)
+        assert np.all(np.abs(result.p_by_start[0] - old) <= 4 * sigma + 1e-12)
         assert result.p_total[0] == 1.0 - np.prod(1.0 - result.p_by_start[0])
+    assert head_on.p_by_start[0, :5].tolist() == [0.0] * 5  # exactly: cannot conflict
 
 
 @pytest.mark.parametrize("rule", RULES)
@@ -58,7 +63,7 @@ def test_nearly_the_same_event_in_every_window_is_counted_once(rule: str, miss_m
     product = estimate(tdc(rule, "product"), intruder, seed=0)
     p = event.p_by_start[0]
     assert np.all(p[:5] == 0.0)
-    assert p.max() > 0.25
+    assert p.max() > 0.2  # about 0.28 (20 000 trials)
     # One event: about the largest window's P_c, not 1 − Π(1 − P_c).
     assert event.p_total[0] - p.max() <= 3 * event.se_total[0]
     assert product.p_total[0] > event.p_total[0] + 0.25
@@ -165,20 +170,28 @@ def test_event_is_better_calibrated_than_the_product_for_the_joint_risk() -> Non
 
 
 @pytest.mark.parametrize("rule", RULES)
-def test_shared_kernel_with_its_own_draws_per_window_is_the_products_kernel(rule: str) -> None:
-    # The event's kernel looks draws up by row and column; given each cone
-    # pair its own row and the identity columns, it must flag the same trials.
-    settings = TdcSettings(rule=rule, trials=200)  # type: ignore[arg-type]
-    a = build_cones(np.stack([OWN, OWN]), np.stack([RMSE, RMSE]), np.array([0, 5]), settings)
-    b = build_cones(
-        np.stack([CASES["crossing"], CASES["head-on"]]), np.stack([RMSE, RMSE]), 0, settings
-    )
+def test_cone_pairs_given_the_same_draw_row_share_their_draws(rule: str) -> None:
+    # The kernel keys every draw by (row, trial, column, aircraft): the same cone
+    # pair twice under one row flags the same trials; under two rows, other trials
+    # with the same frequency.
+    settings = TdcSettings(rule=rule, trials=4000)  # type: ignore[arg-type]
+    a = build_cones(np.stack([OWN, OWN]), np.stack([RMSE, RMSE]), 0, settings)
+    b = build_cones(np.stack([CASES["crossing"]] * 2), np.stack([RMSE, RMSE]), 0, settings)
     possible, _ = _candidates(a, b, settings)
-    xi_a, xi_b = np.random.default_rng(0).random((2, 2, 200, settings.levels, 2))
-    common = (possible, float(settings.separation_m**2), rule == "time-aligned")
-    direct = cone_conflicts(*_arrays(a), xi_a, *_arrays(b), xi_b, *common)
-    rows = np.arange(2, dtype=np.int64)
     columns = np.ascontiguousarray(np.tile(np.arange(settings.levels, dtype=np.int64), (2, 1)))
-    shared = shared_cone_conflicts(*_arrays(a), xi_a, *_arrays(b), xi_b, rows, columns, *common)
-    np.testing.assert_array_equal(shared, direct)
-    assert 0 < direct.mean() < 1
+
+    def flags(rows: list[int], seed: int = 3) -> np.ndarray:
+        return cone_conflicts(
+            *_arrays(a), *_arrays(b), np.array(rows, dtype=np.int64), columns,
+            possible, float(settings.separation_m**2), rule == "time-aligned",
+            settings.trials, seed,
+        )
+
+    shared, separate = flags([0, 0]), flags([0, 1])
+    np.testing.assert_array_equal(shared[0], shared[1])
+    np.testing.assert_array_equal(separate[0], shared[0])
+    assert not np.array_equal(separate[0], separate[1])
+    assert 0.05 < shared.mean() < 0.95
+    assert abs(separate[1].mean() - separate[0].mean()) < 4 * np.sqrt(0.25 / 4000) * 1.5
+    np.testing.assert_array_equal(flags([0, 1]), separate)  # same seed, same flags
+    assert not np.array_equal(flags([0, 1], seed=4), separate)

@@ -1,14 +1,22 @@
 """Compiled inner loop of the TDC estimate (numba).
 
-Per trial it places one point per level in each cone from the pre-drawn
-uniform numbers and checks the candidate level pairs, stopping at the first
-pair closer than D_s. Nothing of size trials × N² is ever materialised, which
-is what makes the any-pair rule affordable. Random numbers come from the
-caller's numpy Generator, so results are tied to its seed. The joint
-``event`` of :mod:`muas.risk.tdc` lets the cones starting 0..k−1 steps ahead
-of one aircraft pair share one trial's draws (the same draw at the same
-future time): :func:`shared_cone_conflicts` looks them up by row and
-column. Compiles on first use (cached on disk), not at import.
+Per trial it places one point per level in each cone and checks the
+candidate level pairs, stopping at the first pair closer than D_s. Nothing
+of size trials × N² is ever materialised, which is what makes the any-pair
+rule affordable.
+
+Random numbers are drawn inside the kernel from a counter-based generator
+(the splitmix64 finaliser applied to a key), seeded by one integer the
+caller draws from its numpy Generator: results are tied to that seed, and no
+trials × N array of uniforms is ever built. A point uniform in a cone's
+disc comes from rejection sampling in the square (two 32-bit uniforms from
+one 64-bit draw, accepted with probability π/4), which needs neither a
+cosine nor a square root. The draw of a point depends only on (draw row,
+trial, future-time column, aircraft), so the joint ``event`` of
+:mod:`muas.risk.tdc` lets the cones starting 0..k−1 steps ahead of one
+aircraft pair share one trial's draws (the same draw at the same future
+time) by giving them the same row. Compiles on first use (cached on disk),
+not at import.
 """
 
 from __future__ import annotations
@@ -19,33 +27,44 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX_2 = np.uint64(0x94D049BB133111EB)
+_ATTEMPTS = 64
+"""Rejection attempts per point (the chance of needing more is (1 − π/4)^64 ≈ 1e-43);
+each point owns this many consecutive counters of its trial's stream."""
+_TO_UNIT = 2.0**-31  # a 32-bit integer to [0, 2)
+
 
 @numba.njit(cache=True, nogil=True)
-def _place(
-    vertex: NDArray[np.float64],
-    axis: NDArray[np.float64],
-    length: float,
-    radius: NDArray[np.float64],
-    basis: NDArray[np.float64],
-    xi: NDArray[np.float64],
-    needed: NDArray[np.bool_],
-    out: NDArray[np.float64],
-) -> None:  # pragma: no cover - compiled
-    levels = radius.shape[0]
-    for i in range(levels):
-        if not needed[i]:
-            continue  # no candidate pair uses this level: skip its transcendentals
-        along = length * (i + 1) / levels
-        rho = radius[i] * math.sqrt(xi[i, 0])
-        cos = math.cos(2.0 * math.pi * xi[i, 1])
-        # sin(2πξ) from cos: one transcendental call instead of two (the hot spot).
-        sin = math.sqrt(max(0.0, 1.0 - cos * cos))
-        if xi[i, 1] > 0.5:
-            sin = -sin
-        u = rho * cos
-        v = rho * sin
-        for k in range(3):
-            out[i, k] = vertex[k] + along * axis[k] + u * basis[0, k] + v * basis[1, k]
+def _mix(z: np.uint64) -> np.uint64:  # pragma: no cover - compiled
+    # splitmix64's output function: a bijection of 64-bit words with full avalanche.
+    z = (z ^ (z >> np.uint64(30))) * _MIX_1
+    z = (z ^ (z >> np.uint64(27))) * _MIX_2
+    return z ^ (z >> np.uint64(31))
+
+
+@numba.njit(cache=True, nogil=True)
+def _disc(trial_key: np.uint64, index: int) -> tuple[float, float]:  # pragma: no cover - compiled
+    """Point ``index`` of a trial's stream: uniform in the unit disc."""
+    base = trial_key + np.uint64(index * _ATTEMPTS) * _GOLDEN
+    attempt = 0
+    # A while loop: numba compiles a range loop with an early return ~10x slower here.
+    while True:
+        word = _mix(base + np.uint64(attempt) * _GOLDEN)
+        # Through int64 (exact below 2^32): uint64 -> float is the slower conversion.
+        high = float(np.int64(word >> np.uint64(32)))
+        low = float(np.int64(word & np.uint64(0xFFFFFFFF)))
+        attempt += 1
+        if attempt == _ATTEMPTS:
+            # Unreachable in practice; the polar form of the last word keeps the disc uniform.
+            rho = math.sqrt(high * _TO_UNIT * 0.5)
+            phi = math.pi * low * _TO_UNIT
+            return rho * math.cos(phi), rho * math.sin(phi)
+        x = high * _TO_UNIT - 1.0
+        y = low * _TO_UNIT - 1.0
+        if x * x + y * y < 1.0:
+            return x, y
 
 
 @numba.njit(cache=True, nogil=True)
@@ -55,152 +74,176 @@ def cone_conflicts(
     length_a: NDArray[np.float64],
     radius_a: NDArray[np.float64],
     basis_a: NDArray[np.float64],
-    xi_a: NDArray[np.float64],
     vertex_b: NDArray[np.float64],
     axis_b: NDArray[np.float64],
     length_b: NDArray[np.float64],
     radius_b: NDArray[np.float64],
     basis_b: NDArray[np.float64],
-    xi_b: NDArray[np.float64],
-    candidates: NDArray[np.bool_],
-    limit_sq: float,
-    aligned: bool,
-) -> NDArray[np.bool_]:  # pragma: no cover - compiled
-    """Conflict flags (B, T) of B cone pairs over T trials.
-
-    Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels);
-    ``xi_*`` (B, T, N, 2) uniform draws; ``candidates`` (B, N, N) level pairs
-    to compare; ``limit_sq`` = D_s². With ``aligned``, candidate (i, i) is the
-    segment of relative motion from level i-1 (the vertices for i = 0) to
-    level i, checked at its closest point.
-    """
-    n_batch, n_trials, n_levels, _ = xi_a.shape
-    out = np.zeros((n_batch, n_trials), dtype=np.bool_)
-    pairs_i, pairs_j, counts, needed_a, needed_b = _candidate_pairs(candidates, aligned)
-    points_a = np.zeros((n_levels, 3))
-    points_b = np.zeros((n_levels, 3))
-    for flat in range(n_batch * n_trials):
-        b = flat // n_trials
-        t = flat % n_trials
-        _place(
-            vertex_a[b],
-            axis_a[b],
-            length_a[b],
-            radius_a[b],
-            basis_a[b],
-            xi_a[b, t],
-            needed_a[b],
-            points_a,
-        )
-        _place(
-            vertex_b[b],
-            axis_b[b],
-            length_b[b],
-            radius_b[b],
-            basis_b[b],
-            xi_b[b, t],
-            needed_b[b],
-            points_b,
-        )
-        if aligned:
-            out[b, t] = _segments_conflict(
-                vertex_a[b], vertex_b[b], points_a, points_b, candidates[b], limit_sq
-            )
-        else:
-            out[b, t] = _pairs_conflict(
-                points_a, points_b, pairs_i[b], pairs_j[b], counts[b], limit_sq
-            )
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def shared_cone_conflicts(
-    vertex_a: NDArray[np.float64],
-    axis_a: NDArray[np.float64],
-    length_a: NDArray[np.float64],
-    radius_a: NDArray[np.float64],
-    basis_a: NDArray[np.float64],
-    xi_a: NDArray[np.float64],
-    vertex_b: NDArray[np.float64],
-    axis_b: NDArray[np.float64],
-    length_b: NDArray[np.float64],
-    radius_b: NDArray[np.float64],
-    basis_b: NDArray[np.float64],
-    xi_b: NDArray[np.float64],
     draw_row: NDArray[np.int64],
     level_column: NDArray[np.int64],
     candidates: NDArray[np.bool_],
     limit_sq: float,
     aligned: bool,
+    trials: int,
+    seed: int,
 ) -> NDArray[np.bool_]:  # pragma: no cover - compiled
-    """As :func:`cone_conflicts`, with draws that several cone pairs share.
+    """Conflict flags (B, T) of B cone pairs over T = ``trials`` trials.
 
-    ``xi_*`` (R, T, M, 2): cone pair b at level i uses
-    ``xi_*[draw_row[b], t, level_column[b, i]]`` (``draw_row`` (B,),
-    ``level_column`` (B, N)). A separate entry point so that the
-    ``product`` path keeps its direct indexing (and its speed).
+    Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels).
+    Cone pair b draws level i of trial t from row ``draw_row[b]`` (B,) and
+    column ``level_column[b, i]`` (B, N): pairs given the same row and column
+    share that draw. ``candidates`` (B, N, N) level pairs to compare;
+    ``limit_sq`` = D_s². With ``aligned``, candidate (i, i) is the segment of
+    relative motion from level i-1 (the vertices for i = 0) to level i,
+    checked at its closest point. ``seed``: a non-negative integer; the same
+    seed gives the same flags.
     """
-    n_trials = xi_a.shape[1]
     n_batch, n_levels = level_column.shape
-    out = np.zeros((n_batch, n_trials), dtype=np.bool_)
-    pairs_i, pairs_j, counts, needed_a, needed_b = _candidate_pairs(candidates, aligned)
-    points_a = np.zeros((n_levels, 3))
-    points_b = np.zeros((n_levels, 3))
-    for flat in range(n_batch * n_trials):
-        b = flat // n_trials
-        t = flat % n_trials
-        row = draw_row[b]
-        _place_at(
-            vertex_a[b],
-            axis_a[b],
-            length_a[b],
-            radius_a[b],
-            basis_a[b],
-            xi_a[row, t],
-            level_column[b],
-            needed_a[b],
-            points_a,
-        )
-        _place_at(
-            vertex_b[b],
-            axis_b[b],
-            length_b[b],
-            radius_b[b],
-            basis_b[b],
-            xi_b[row, t],
-            level_column[b],
-            needed_b[b],
-            points_b,
-        )
-        if aligned:
-            out[b, t] = _segments_conflict(
-                vertex_a[b], vertex_b[b], points_a, points_b, candidates[b], limit_sq
-            )
-        else:
-            out[b, t] = _pairs_conflict(
-                points_a, points_b, pairs_i[b], pairs_j[b], counts[b], limit_sq
-            )
+    out = np.zeros((n_batch, trials), dtype=np.bool_)
+    _, _, counts, needed_a, needed_b = _candidate_pairs(candidates, aligned)
+    centre_a = np.zeros((n_levels, 3))
+    centre_b = np.zeros((n_levels, 3))
+    # Any-pair: B's points by coordinate (contiguous in j, so the distance loop
+    # vectorises) and a penalty that is 0 for a candidate pair and +inf otherwise.
+    points_b = np.zeros((3, n_levels))
+    penalty = np.where(candidates, 0.0, np.inf)
+    first = np.zeros(n_levels, dtype=np.int64)
+    last = np.zeros(n_levels, dtype=np.int64)
+    root = _mix(np.uint64(seed))
+    for b in range(n_batch):
+        if counts[b] == 0:
+            continue
+        for i in range(n_levels):
+            fraction = (i + 1) / n_levels
+            for k in range(3):
+                centre_a[i, k] = vertex_a[b, k] + length_a[b] * fraction * axis_a[b, k]
+                centre_b[i, k] = vertex_b[b, k] + length_b[b] * fraction * axis_b[b, k]
+            # The span of candidate columns of row i (candidates form a band).
+            first[i], last[i] = n_levels, 0
+            for j in range(n_levels):
+                if candidates[b, i, j]:
+                    first[i] = min(first[i], j)
+                    last[i] = j + 1
+        row_key = _mix(root + np.uint64(draw_row[b] + 1) * _GOLDEN)
+        for t in range(trials):
+            trial_key = _mix(row_key + np.uint64(t + 1) * _GOLDEN)
+            if aligned:
+                out[b, t] = _aligned_trial(
+                    b, trial_key, vertex_a, vertex_b, radius_a, radius_b, basis_a, basis_b,
+                    centre_a, centre_b, level_column, needed_a, candidates, limit_sq,
+                )
+            else:
+                out[b, t] = _any_pair_trial(
+                    b, trial_key, radius_a, radius_b, basis_a, basis_b, centre_a, centre_b,
+                    level_column, needed_a, needed_b, penalty, first, last, points_b, limit_sq,
+                )
     return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _segments_conflict(
+def _point(
+    b: int,
+    i: int,
+    trial_key: np.uint64,
+    index: int,
+    centre: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    basis: NDArray[np.float64],
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """Level i's point of cone b: draw ``index`` of the trial in its disc."""
+    x, y = _disc(trial_key, index)
+    u = radius[b, i] * x
+    v = radius[b, i] * y
+    return (
+        centre[i, 0] + u * basis[b, 0, 0] + v * basis[b, 1, 0],
+        centre[i, 1] + u * basis[b, 0, 1] + v * basis[b, 1, 1],
+        centre[i, 2] + u * basis[b, 0, 2] + v * basis[b, 1, 2],
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _any_pair_trial(
+    b: int,
+    trial_key: np.uint64,
+    radius_a: NDArray[np.float64],
+    radius_b: NDArray[np.float64],
+    basis_a: NDArray[np.float64],
+    basis_b: NDArray[np.float64],
+    centre_a: NDArray[np.float64],
+    centre_b: NDArray[np.float64],
+    level_column: NDArray[np.int64],
+    needed_a: NDArray[np.bool_],
+    needed_b: NDArray[np.bool_],
+    penalty: NDArray[np.float64],
+    first: NDArray[np.int64],
+    last: NDArray[np.int64],
+    points_b: NDArray[np.float64],
+    limit_sq: float,
+) -> bool:  # pragma: no cover - compiled
+    # B's points first, then A's level by level against all of them, stopping at
+    # the first level closer than D_s to any candidate of B. A level not needed
+    # keeps a stale point, which an infinite penalty hides.
+    n_levels = centre_a.shape[0]
+    for j in range(n_levels):
+        if needed_b[b, j]:
+            x, y, z = _point(b, j, trial_key, 2 * level_column[b, j] + 1, centre_b, radius_b, basis_b)
+            points_b[0, j], points_b[1, j], points_b[2, j] = x, y, z
+    for i in range(n_levels):
+        if not needed_a[b, i]:
+            continue
+        ax, ay, az = _point(b, i, trial_key, 2 * level_column[b, i], centre_a, radius_a, basis_a)
+        closest = np.inf
+        for j in range(first[i], last[i]):
+            dx = ax - points_b[0, j]
+            dy = ay - points_b[1, j]
+            dz = az - points_b[2, j]
+            closest = min(closest, dx * dx + dy * dy + dz * dz + penalty[b, i, j])
+        if closest < limit_sq:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _aligned_trial(
+    b: int,
+    trial_key: np.uint64,
     vertex_a: NDArray[np.float64],
     vertex_b: NDArray[np.float64],
-    points_a: NDArray[np.float64],
-    points_b: NDArray[np.float64],
+    radius_a: NDArray[np.float64],
+    radius_b: NDArray[np.float64],
+    basis_a: NDArray[np.float64],
+    basis_b: NDArray[np.float64],
+    centre_a: NDArray[np.float64],
+    centre_b: NDArray[np.float64],
+    level_column: NDArray[np.int64],
+    needed: NDArray[np.bool_],
     candidates: NDArray[np.bool_],
     limit_sq: float,
 ) -> bool:  # pragma: no cover - compiled
-    # Scalars only: small temporary arrays would be heap allocations in the loop.
-    px = vertex_a[0] - vertex_b[0]
-    py = vertex_a[1] - vertex_b[1]
-    pz = vertex_a[2] - vertex_b[2]
-    for i in range(points_a.shape[0]):
-        cx = points_a[i, 0] - points_b[i, 0]
-        cy = points_a[i, 1] - points_b[i, 1]
-        cz = points_a[i, 2] - points_b[i, 2]
-        if candidates[i, i]:
+    # Level by level, stopping at the first segment closer than D_s; scalars only
+    # (small temporary arrays would be heap allocations in the loop). A segment's
+    # start level is always placed: _candidate_pairs marks it needed.
+    px = vertex_a[b, 0] - vertex_b[b, 0]
+    py = vertex_a[b, 1] - vertex_b[b, 1]
+    pz = vertex_a[b, 2] - vertex_b[b, 2]
+    for i in range(centre_a.shape[0]):
+        if not needed[b, i]:
+            continue
+        column = level_column[b, i]
+        xa, ya = _disc(trial_key, 2 * column)
+        xb, yb = _disc(trial_key, 2 * column + 1)
+        ua, va = radius_a[b, i] * xa, radius_a[b, i] * ya
+        ub, vb = radius_b[b, i] * xb, radius_b[b, i] * yb
+        cx = (centre_a[i, 0] + ua * basis_a[b, 0, 0] + va * basis_a[b, 1, 0]) - (
+            centre_b[i, 0] + ub * basis_b[b, 0, 0] + vb * basis_b[b, 1, 0]
+        )
+        cy = (centre_a[i, 1] + ua * basis_a[b, 0, 1] + va * basis_a[b, 1, 1]) - (
+            centre_b[i, 1] + ub * basis_b[b, 0, 1] + vb * basis_b[b, 1, 1]
+        )
+        cz = (centre_a[i, 2] + ua * basis_a[b, 0, 2] + va * basis_a[b, 1, 2]) - (
+            centre_b[i, 2] + ub * basis_b[b, 0, 2] + vb * basis_b[b, 1, 2]
+        )
+        if candidates[b, i, i]:
             sx, sy, sz = cx - px, cy - py, cz - pz
             length_sq = sx * sx + sy * sy + sz * sz
             along = 0.0
@@ -211,36 +254,6 @@ def _segments_conflict(
                 return True
         px, py, pz = cx, cy, cz
     return False
-
-
-@numba.njit(cache=True, nogil=True)
-def _place_at(
-    vertex: NDArray[np.float64],
-    axis: NDArray[np.float64],
-    length: float,
-    radius: NDArray[np.float64],
-    basis: NDArray[np.float64],
-    xi: NDArray[np.float64],
-    columns: NDArray[np.int64],
-    needed: NDArray[np.bool_],
-    out: NDArray[np.float64],
-) -> None:  # pragma: no cover - compiled
-    # As _place, with level i's draw in row columns[i] of xi (M, 2).
-    levels = radius.shape[0]
-    for i in range(levels):
-        if not needed[i]:
-            continue
-        along = length * (i + 1) / levels
-        c = columns[i]
-        rho = radius[i] * math.sqrt(xi[c, 0])
-        cos = math.cos(2.0 * math.pi * xi[c, 1])
-        sin = math.sqrt(max(0.0, 1.0 - cos * cos))
-        if xi[c, 1] > 0.5:
-            sin = -sin
-        u = rho * cos
-        v = rho * sin
-        for k in range(3):
-            out[i, k] = vertex[k] + along * axis[k] + u * basis[0, k] + v * basis[1, k]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -272,23 +285,3 @@ def _candidate_pairs(
                     needed_a[b, i - 1] = True
                     needed_b[b, i - 1] = True
     return pairs_i, pairs_j, counts, needed_a, needed_b
-
-
-@numba.njit(cache=True, nogil=True)
-def _pairs_conflict(
-    points_a: NDArray[np.float64],
-    points_b: NDArray[np.float64],
-    pairs_i: NDArray[np.int64],
-    pairs_j: NDArray[np.int64],
-    count: int,
-    limit_sq: float,
-) -> bool:  # pragma: no cover - compiled
-    for m in range(count):
-        i = pairs_i[m]
-        j = pairs_j[m]
-        dx = points_a[i, 0] - points_b[j, 0]
-        dy = points_a[i, 1] - points_b[j, 1]
-        dz = points_a[i, 2] - points_b[j, 2]
-        if dx * dx + dy * dy + dz * dz < limit_sq:
-            return True
-    return False

@@ -54,7 +54,7 @@ from numpy.typing import NDArray
 
 from muas.errors import MuasInputError
 from muas.risk.base import RiskEstimate, check_pair
-from muas.risk.kernels import cone_conflicts, shared_cone_conflicts
+from muas.risk.kernels import cone_conflicts
 from muas.types import FloatArray
 
 Rule = Literal["any-pair", "time-aligned"]
@@ -259,16 +259,17 @@ def conflict_probability(
     todo = possible.any(axis=(1, 2)) & ~certain
     if not todo.any():
         return p
-    shape = (2, int(todo.sum()), settings.trials, a.radius.shape[-1], 2)
-    xi_a, xi_b = rng.random(shape)  # one draw for both cones: half the call overhead
+    n_todo, levels = int(todo.sum()), a.radius.shape[-1]
     hit = cone_conflicts(
         *_arrays(_select(a, todo)),
-        xi_a,
         *_arrays(_select(b, todo)),
-        xi_b,
+        np.arange(n_todo, dtype=np.int64),  # every cone pair its own draws
+        np.ascontiguousarray(np.broadcast_to(np.arange(levels, dtype=np.int64), (n_todo, levels))),
         np.ascontiguousarray(possible[todo]),
         float(settings.separation_m**2),
         settings.rule == "time-aligned",
+        settings.trials,
+        _kernel_seed(rng),
     )
     p[todo] = hit.mean(axis=-1)
     return p
@@ -309,26 +310,18 @@ def event_probability(
     total = certain.reshape(n_pairs, k).any(axis=1).astype(float)
     if not todo.any():
         return p.reshape(n_pairs, k), total
-    sampled = todo.reshape(n_pairs, k).any(axis=1)  # pairs with a window to sample
-    rank = np.cumsum(sampled) - 1  # their row among the draws
-    window_columns = time_columns(settings)
-    n_columns = int(window_columns[-1, -1]) + 1
-    shape = (2, int(sampled.sum()), settings.trials, n_columns, 2)
-    xi_a, xi_b = rng.random(shape)
     pair = np.repeat(np.arange(n_pairs), k)[todo]
     start = np.tile(np.arange(k), n_pairs)[todo]
-    rows = rank[pair].astype(np.int64)
-    columns = np.ascontiguousarray(window_columns[start])
-    hit: NDArray[np.bool_] = shared_cone_conflicts(
+    hit: NDArray[np.bool_] = cone_conflicts(
         *_arrays(_select(a, todo)),
-        xi_a,
         *_arrays(_select(b, todo)),
-        xi_b,
-        rows,
-        columns,
+        pair.astype(np.int64),  # the windows of one pair share its draws ...
+        np.ascontiguousarray(time_columns(settings)[start]),  # ... by future time
         np.ascontiguousarray(possible[todo]),
         float(settings.separation_m**2),
         settings.rule == "time-aligned",
+        settings.trials,
+        _kernel_seed(rng),
     )
     p[todo] = hit.mean(axis=-1)
     by_window = np.zeros((n_pairs * k, settings.trials), dtype=bool)
@@ -336,6 +329,11 @@ def event_probability(
     any_window = by_window.reshape(n_pairs, k, settings.trials).any(axis=1).mean(axis=-1)
     total = np.where(total == 1.0, 1.0, any_window)
     return p.reshape(n_pairs, k), total
+
+
+def _kernel_seed(rng: np.random.Generator) -> int:
+    """The kernel's seed: one draw from the caller's generator per call."""
+    return int(rng.integers(0, 2**63 - 1))
 
 
 def _arrays(cones: Cones) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
