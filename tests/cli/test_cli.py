@@ -226,6 +226,41 @@ def test_simulate_refuses_a_bad_scenario_and_writes_nothing(
     assert not out.exists()
 
 
+def test_simulate_flies_the_adsb_sensor_with_an_injected_fault(tmp_path: Path) -> None:
+    out = tmp_path / "lost"
+    args = ("--sensor", "adsb", "--fault", "track-lost", "--seed", "3", "--out", str(out))
+    result = muas("simulate", *args)
+    assert result.returncode == 0, result.stderr
+    assert "fault track-lost" in result.stdout
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["sensor"] == "adsb"
+    assert metrics["fault"] == "track-lost"
+    lost_s = metrics["fault_end_s"] - metrics["fault_start_s"]
+    assert 1.0 <= lost_s <= 10.0
+    # 1 Hz reports over the 40 s encounter, none while the track is lost, some dropped.
+    assert metrics["reports"] <= 41 - int(lost_s)
+    assert 0.5 <= metrics["sensor_latency_s"] <= 1.5
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--fault", "gremlin"], "unknown --fault 'gremlin'"),
+        (["--faults", "--fault", "nan"], "not both"),
+        (["--sensor", "radar"], "unknown --sensor 'radar'"),
+    ],
+)
+def test_simulate_refuses_bad_sensor_and_fault_options(
+    tmp_path: Path, args: list[str], message: str
+) -> None:
+    out = tmp_path / "run"
+    result = muas("simulate", *args, "--out", str(out))
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert message in result.stderr
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

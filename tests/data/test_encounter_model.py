@@ -322,7 +322,11 @@ def test_a_model_with_other_bins_layers_and_graph_is_read_and_sampled(tmp_path: 
     assert model.n_layers == 6
     assert model.layer_bounds_ft[-1] == (1500.0, 2500.0)
     assert model.roles == {
-        "layer": 1, "speed": 2, "acceleration": 3, "vertical_rate": 4, "turn_rate": 5
+        "layer": 1,
+        "speed": 2,
+        "acceleration": 3,
+        "vertical_rate": 4,
+        "turn_rate": 5,
     }
     assert model.initial.parents[5] == (2, 4)
     assert model.transition.parents[8] == (5, 7)  # a (t+1) parent

@@ -60,9 +60,7 @@ def test_hermite_bridge_follows_a_turn() -> None:
     t = np.linspace(0.0, 20.0, 41)
     arc = radius * np.column_stack([np.sin(omega * t), 1 - np.cos(omega * t)])
     velocity = speed * np.column_stack([np.cos(omega * t), np.sin(omega * t)])
-    positions, velocities = hermite_bridge(
-        0.0, 20.0, arc[0], arc[-1], velocity[0], velocity[-1], t
-    )
+    positions, velocities = hermite_bridge(0.0, 20.0, arc[0], arc[-1], velocity[0], velocity[-1], t)
     bound = speed * omega**3 * 20.0**4 / 384  # the cubic Hermite error bound, 3.6 m
     assert np.linalg.norm(positions - arc, axis=1).max() <= bound
     np.testing.assert_allclose(positions[[0, -1]], arc[[0, -1]], atol=1e-9)

@@ -182,9 +182,15 @@ def test_cone_pairs_given_the_same_draw_row_share_their_draws(rule: str) -> None
 
     def flags(rows: list[int], seed: int = 3) -> np.ndarray:
         return cone_conflicts(
-            *_arrays(a), *_arrays(b), np.array(rows, dtype=np.int64), columns,
-            possible, float(settings.separation_m**2), rule == "time-aligned",
-            settings.trials, seed,
+            *_arrays(a),
+            *_arrays(b),
+            np.array(rows, dtype=np.int64),
+            columns,
+            possible,
+            float(settings.separation_m**2),
+            rule == "time-aligned",
+            settings.trials,
+            seed,
         )
 
     shared, separate = flags([0, 0]), flags([0, 1])

@@ -173,3 +173,44 @@ def test_the_intruder_tracker_takes_the_sensor_s_noise_and_gate() -> None:
     assert tracker.gate == CHI2_GATE_3DOF  # type: ignore[attr-defined]
     np.testing.assert_allclose(np.diag(tracker._r), [37.8**2, 37.8**2, 23.0**2])  # type: ignore[attr-defined]
     assert monitor._own.gate is None  # type: ignore[attr-defined]
+
+
+class RecordingEstimator:
+    """The TDC estimator, keeping the intruder spreads it was given."""
+
+    def __init__(self) -> None:
+        from muas.risk import TdcEstimator
+
+        self.inner = TdcEstimator()
+        self.name = self.inner.name
+        self.spreads: list[np.ndarray] = []
+
+    def estimate(self, path_a, rmse_a, path_b, rmse_b, rng):  # type: ignore[no-untyped-def]
+        self.spreads.append(np.array(rmse_b[0]))
+        return self.inner.estimate(path_a, rmse_a, path_b, rmse_b, rng)
+
+
+MISS_M = 300.0
+
+
+def test_a_correlated_sensor_error_widens_the_intruder_cones() -> None:
+    # ADS-B's error does not average out in the track: its per-axis RMS is added in
+    # quadrature to the predictor's spread at every step; the same measurements and
+    # tracker without the term give the predictor's spread alone.
+    sigma = (37.8, 37.8, 23.0)
+    spreads, risks = {}, {}
+    for flag in (True, False):
+        estimator = RecordingEstimator()
+        settings = MonitorSettings(intruder_sigma_m=sigma, sensor_error_in_risk=flag)
+        monitor = SafetyMonitor(DEFAULT, PATH, CTR, None, settings, estimator=estimator)
+        decisions = _head_on(monitor, steps=200, miss_m=MISS_M)
+        spreads[flag] = np.stack(estimator.spreads)
+        risks[flag] = float(np.mean([d.p_total for d in decisions if d.assessed]))
+    np.testing.assert_allclose(
+        spreads[True] ** 2, spreads[False] ** 2 + np.mean(np.square(sigma)), rtol=1e-9
+    )
+    assert risks[True] > risks[False], risks  # wider cones: more risk at a 300 m miss
+    # The paper's white sensor: nothing added (its noise is in the predictor's RMSE(t)).
+    white = RecordingEstimator()
+    _head_on(SafetyMonitor(DEFAULT, PATH, CTR, None, estimator=white), steps=200, miss_m=MISS_M)
+    np.testing.assert_allclose(np.stack(white.spreads)[:, 0], 0.0, atol=1e-12)

@@ -47,7 +47,7 @@ from muas.simulation.daa import (
     risk_reliability,
 )
 from muas.simulation.encounters import Encounter
-from muas.simulation.faults import FaultSettings
+from muas.simulation.faults import FAULT_KINDS, NO_FAULT, FaultSettings
 from muas.simulation.methods import in_loop_predictor
 from muas.simulation.metrics import WELL_CLEAR_NAMES
 from muas.simulation.provenance import DEFAULT_INTRUDER_SEED_OFFSET, check_intruders_unseen
@@ -89,6 +89,24 @@ def default_scenario() -> Scenario:
 @click.option("--seed", type=int, default=None, help="Noise seed; overrides the file.")
 @click.option("--solver", type=click.Choice(["osqp", "ipopt"]), default="osqp", show_default=True)
 @click.option("--model-dir", type=click.Path(path_type=Path), default=None, help="From muas train.")
+@click.option(
+    "--sensor",
+    default="white",
+    show_default=True,
+    help=f"How the intruder is seen: {', '.join(SENSOR_NAMES)} (as in muas campaign).",
+)
+@click.option(
+    "--faults",
+    is_flag=True,
+    help="Draw at most one fault as a campaign run does (probability 0.75, any kind).",
+)
+@click.option(
+    "--fault",
+    "fault_kind",
+    default=None,
+    help=f"Inject one fault of this kind ({', '.join(FAULT_KINDS)}): start and duration "
+    "drawn as in campaigns from the seed.",
+)
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Run folder.")
 def simulate(
     scenario: Path | None,
@@ -97,6 +115,9 @@ def simulate(
     seed: int | None,
     solver: str,
     model_dir: Path | None,
+    sensor: str,
+    faults: bool,
+    fault_kind: str | None,
     out: Path,
 ) -> None:
     """Fly one encounter closed-loop and draw the avoidance (like the paper's Figure 12).
@@ -107,8 +128,11 @@ def simulate(
     \b
     Example:
       muas simulate --scenario head-on.toml --method vo-mpc-alert --noise 2 --out run/
+      muas simulate --sensor adsb --fault track-lost --seed 3 --out lost/
     """
     check_output_directory(out, "metrics.json")
+    sensor_settings = sensor_from_name(sensor.strip())
+    fault_settings = simulate_faults(faults, fault_kind)
     parsed = resolve_method(parse_method(method), model_dir)
     chosen = default_scenario() if scenario is None else load_scenario(scenario)
     sigma = chosen.noise_sigma_m if noise is None else noise
@@ -117,7 +141,17 @@ def simulate(
     run_seed = chosen.seed if seed is None else seed
     predictor = in_loop_predictor(parsed, model_dir)
     settings = SimulationSettings()
-    record = simulate_run(chosen.encounter, parsed, predictor, sigma, run_seed, settings, solver)
+    record = simulate_run(
+        chosen.encounter,
+        parsed,
+        predictor,
+        sigma,
+        run_seed,
+        settings,
+        solver,
+        sensor=sensor_settings,
+        faults=fault_settings,
+    )
     metrics = {
         "scenario": str(scenario) if scenario else "default head-on",
         "method": method,
@@ -125,6 +159,7 @@ def simulate(
         "solver": solver,
         "noise_sigma_m": sigma,
         "seed": run_seed,
+        "sensor": sensor_settings.name,
         "collision_distance_m": settings.collision_distance_m,
         "d_min_m": settings.avoidance.d_min_m,
         "separation_threshold_m": settings.monitor.tdc.separation_m,
@@ -148,11 +183,28 @@ def simulate(
         )
         save_figure(figure, tmp / "avoidance.png")
     verdict = "resolved" if record.metrics["success"] else "NOT resolved"
+    fault = record.metrics.get("fault")
+    injected = ""
+    if fault not in (None, NO_FAULT):
+        start, end = record.metrics["fault_start_s"], record.metrics["fault_end_s"]
+        injected = f", fault {fault} {start:.1f}–{end:.1f} s"
     click.echo(
         f"{verdict}: min separation {record.metrics['min_distance_3d_m']:.1f} m (3-D), "
-        f"alert at {record.metrics['alert_time_s']} s, {record.metrics['fallbacks']} fallbacks; "
-        f"wrote {out}"
+        f"alert at {record.metrics['alert_time_s']} s, {record.metrics['fallbacks']} fallbacks"
+        f"{injected}; wrote {out}"
     )
+
+
+def simulate_faults(faults: bool, kind: str | None) -> FaultSettings | None:
+    """``--faults`` (a campaign's draw) or ``--fault KIND`` (one of that kind, surely)."""
+    if kind is None:
+        return FaultSettings() if faults else None
+    if faults:
+        raise MuasInputError("give --faults or --fault KIND, not both")
+    name = kind.strip()
+    if name not in FAULT_KINDS:
+        raise MuasInputError(f"unknown --fault {name!r} (choose from {', '.join(FAULT_KINDS)})")
+    return FaultSettings(probability=1.0, kinds=(name,))
 
 
 def _floats(text: str, what: str) -> tuple[float, ...]:

@@ -220,10 +220,7 @@ def iter_inputs(paths: Iterable[str | Path]) -> list[Path]:
         path = Path(item)
         if path.is_dir():
             found = sorted(
-                p
-                for p in path.rglob("*")
-                if p.is_file()
-                and p.name.lower().endswith(FILE_SUFFIXES)
+                p for p in path.rglob("*") if p.is_file() and p.name.lower().endswith(FILE_SUFFIXES)
             )
             if not found:
                 raise AdsbInputError(f"{path}: folder holds no ADS-B files")

@@ -68,9 +68,7 @@ def hermite_bridge(
         + (s3 - s2) * duration * v1
     )
     velocities = (
-        (6 * s2 - 6 * s) * (p0 - p1) / duration
-        + (3 * s2 - 4 * s + 1) * v0
-        + (3 * s2 - 2 * s) * v1
+        (6 * s2 - 6 * s) * (p0 - p1) / duration + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
     )
     return positions, velocities
 

@@ -206,9 +206,7 @@ class FusionSelection:
                 f"fusion min_trajectories must be >= 2, got {self.min_trajectories}"
             )
         if not 0 < self.significance < 1:
-            raise MuasInputError(
-                f"fusion significance must be in (0, 1), got {self.significance}"
-            )
+            raise MuasInputError(f"fusion significance must be in (0, 1), got {self.significance}")
 
 
 @dataclass(frozen=True)
@@ -243,6 +241,7 @@ class FusionChoice:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FusionChoice:
         """Inverse of :meth:`to_dict`."""
+
         def number(key: str) -> float:
             return math.nan if data[key] is None else float(data[key])
 

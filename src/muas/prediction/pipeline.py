@@ -86,9 +86,7 @@ class TrainingPlan:
             )
         unknown = set(self.networks) - set(NETWORKS)
         if unknown:
-            raise MuasInputError(
-                f"unknown network {sorted(unknown)[0]!r} ({', '.join(NETWORKS)})"
-            )
+            raise MuasInputError(f"unknown network {sorted(unknown)[0]!r} ({', '.join(NETWORKS)})")
         if self.epochs is not None and self.epochs < 1:
             raise MuasInputError(f"--epochs must be >= 1, got {self.epochs}")
 

@@ -129,13 +129,39 @@ def cone_conflicts(
             trial_key = _mix(row_key + np.uint64(t + 1) * _GOLDEN)
             if aligned:
                 out[b, t] = _aligned_trial(
-                    b, trial_key, vertex_a, vertex_b, radius_a, radius_b, basis_a, basis_b,
-                    centre_a, centre_b, level_column, needed_a, candidates, limit_sq,
+                    b,
+                    trial_key,
+                    vertex_a,
+                    vertex_b,
+                    radius_a,
+                    radius_b,
+                    basis_a,
+                    basis_b,
+                    centre_a,
+                    centre_b,
+                    level_column,
+                    needed_a,
+                    candidates,
+                    limit_sq,
                 )
             else:
                 out[b, t] = _any_pair_trial(
-                    b, trial_key, radius_a, radius_b, basis_a, basis_b, centre_a, centre_b,
-                    level_column, needed_a, needed_b, penalty, first, last, points_b, limit_sq,
+                    b,
+                    trial_key,
+                    radius_a,
+                    radius_b,
+                    basis_a,
+                    basis_b,
+                    centre_a,
+                    centre_b,
+                    level_column,
+                    needed_a,
+                    needed_b,
+                    penalty,
+                    first,
+                    last,
+                    points_b,
+                    limit_sq,
                 )
     return out
 
@@ -186,7 +212,8 @@ def _any_pair_trial(
     n_levels = centre_a.shape[0]
     for j in range(n_levels):
         if needed_b[b, j]:
-            x, y, z = _point(b, j, trial_key, 2 * level_column[b, j] + 1, centre_b, radius_b, basis_b)
+            index = 2 * level_column[b, j] + 1
+            x, y, z = _point(b, j, trial_key, index, centre_b, radius_b, basis_b)
             points_b[0, j], points_b[1, j], points_b[2, j] = x, y, z
     for i in range(n_levels):
         if not needed_a[b, i]:

@@ -89,6 +89,13 @@ class MonitorSettings:
     """Per-axis σ (x, y, z) of the intruder's measurements the intruder tracker assumes
     (its R), metres, where the sensor differs from ``noise_sigma_m`` (ADS-B: the NACp's
     horizontal σ and the geometric-altitude σ); None: ``noise_sigma_m``."""
+    sensor_error_in_risk: bool = True
+    """Where ``intruder_sigma_m`` is set (a sensor other than the white noise the
+    predictor's RMSE(t) was measured with), add its per-axis RMS error in quadrature to
+    the intruder's forecast spread at every step, for the TDC cones and the planner's
+    margin. An error correlated over a minute (ADS-B's Gauss-Markov error, τ = 60 s)
+    does not average out in the track, so the whole 20 s forecast is that far off;
+    False: the spread of the predictor alone (the cones then understate the risk)."""
     innovation_gate: float | None = None
     """Chi-square threshold (3 dof) of the intruder tracker's innovation gate (e.g.
     :data:`~muas.safety.tracking.CHI2_GATE_3DOF`); None: no gate (the paper's)."""
@@ -187,6 +194,9 @@ class SafetyMonitor:
         self.intruder_trackers = trackers or self._default_intruder_trackers()
         self.estimator: RiskEstimator = estimator or TdcEstimator(s.tdc)
         self.alerting: AlertRule = alerting or ThresholdAlert(s.tdc.alert_threshold)
+        sigma = s.intruder_sigma_m if s.sensor_error_in_risk else None
+        # Per-axis mean variance: the cones are round, the error need not be.
+        self._sensor_var = 0.0 if sigma is None else float(np.mean(np.square(sigma)))
         ratio = predictor.step_s / model.dt_s
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise MuasInputError(
@@ -251,6 +261,9 @@ class SafetyMonitor:
         if not (np.all(np.isfinite(forecast.mean)) and np.all(np.isfinite(forecast.rmse))):
             return self._forecast_failed()
         path, rmse = path_from_forecast(window, forecast)
+        if self._sensor_var > 0.0:
+            rmse = rmse.copy()
+            rmse[1] = np.sqrt(rmse[1] ** 2 + self._sensor_var)
         estimate = self.estimator.estimate(path[:1], rmse[:1], path[1:], rmse[1:], self.rng)
         if not (np.isfinite(estimate.p_step[0]) and np.isfinite(estimate.p_total[0])):
             return self._forecast_failed()

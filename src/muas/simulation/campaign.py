@@ -127,6 +127,8 @@ class CampaignSettings:
         for key in ("intruder_sigma_m", "innovation_gate"):
             if monitor.get(key) is None:
                 monitor.pop(key, None)
+        if isinstance(self.sensor, WhiteSensor) and monitor.get("sensor_error_in_risk"):
+            monitor.pop("sensor_error_in_risk")  # no effect with the white sensor
         result: dict[str, Any] = json.loads(json.dumps(data, default=str))
         return result
 

@@ -405,9 +405,7 @@ class _Parser:
                 )
         rates = self.numbers("resample_rates", self.lines("resample_rates"))
         if rates.size != n:
-            raise self.error(
-                "resample_rates", f"{rates.size} rates for {n} initial variables"
-            )
+            raise self.error("resample_rates", f"{rates.size} rates for {n} initial variables")
         if ((rates < 0) | (rates > 1)).any():
             raise self.error("resample_rates", "rates are probabilities and must lie in [0, 1]")
         rates.setflags(write=False)
