@@ -5,23 +5,23 @@ candidate level pairs, stopping at the first pair closer than D_s. Nothing
 of size trials × N² is ever materialised, which is what makes the any-pair
 rule affordable.
 
-Random numbers are drawn inside the kernel from a counter-based generator
-(the splitmix64 finaliser applied to a key), seeded by one integer the
-caller draws from its numpy Generator: results are tied to that seed, and no
-trials × N array of uniforms is ever built. A point uniform in a cone's
-disc comes from rejection sampling in the square (two 32-bit uniforms from
-one 64-bit draw, accepted with probability π/4), which needs neither a
-cosine nor a square root. The draw of a point depends only on (draw row,
-trial, future-time column, aircraft), so the joint ``event`` of
+Random numbers are drawn inside the kernel, seeded by one integer the caller
+draws from its numpy Generator, so results are tied to that seed and no
+trials × N array of uniforms is ever built. Cone pairs are grouped by draw
+row: per (row, trial) one xoroshiro128++ stream (seeded from the row, the
+trial and the seed through splitmix64) draws a unit-disc point for every
+future-time column and aircraft the row's pairs need, and every pair of the
+row reads its levels' points from that table. So the joint ``event`` of
 :mod:`muas.risk.tdc` lets the cones starting 0..k−1 steps ahead of one
 aircraft pair share one trial's draws (the same draw at the same future
-time) by giving them the same row. Compiles on first use (cached on disk),
-not at import.
+time) by giving them one row, and draws them once instead of once per
+window. A disc point comes from rejection sampling in the square (two 32-bit
+uniforms from one 64-bit draw, accepted with probability π/4): neither a
+cosine nor a square root. Compiles on first use (cached on disk), not at
+import.
 """
 
 from __future__ import annotations
-
-import math
 
 import numba
 import numpy as np
@@ -30,9 +30,6 @@ from numpy.typing import NDArray
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX_2 = np.uint64(0x94D049BB133111EB)
-_ATTEMPTS = 64
-"""Rejection attempts per point (the chance of needing more is (1 − π/4)^64 ≈ 1e-43);
-each point owns this many consecutive counters of its trial's stream."""
 _TO_UNIT = 2.0**-31  # a 32-bit integer to [0, 2)
 
 
@@ -45,26 +42,37 @@ def _mix(z: np.uint64) -> np.uint64:  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _disc(trial_key: np.uint64, index: int) -> tuple[float, float]:  # pragma: no cover - compiled
-    """Point ``index`` of a trial's stream: uniform in the unit disc."""
-    base = trial_key + np.uint64(index * _ATTEMPTS) * _GOLDEN
-    attempt = 0
-    # A while loop: numba compiles a range loop with an early return ~10x slower here.
-    while True:
-        word = _mix(base + np.uint64(attempt) * _GOLDEN)
-        # Through int64 (exact below 2^32): uint64 -> float is the slower conversion.
-        high = float(np.int64(word >> np.uint64(32)))
-        low = float(np.int64(word & np.uint64(0xFFFFFFFF)))
-        attempt += 1
-        if attempt == _ATTEMPTS:
-            # Unreachable in practice; the polar form of the last word keeps the disc uniform.
-            rho = math.sqrt(high * _TO_UNIT * 0.5)
-            phi = math.pi * low * _TO_UNIT
-            return rho * math.cos(phi), rho * math.sin(phi)
-        x = high * _TO_UNIT - 1.0
-        y = low * _TO_UNIT - 1.0
-        if x * x + y * y < 1.0:
-            return x, y
+def _rotl(x: np.uint64, k: int) -> np.uint64:  # pragma: no cover - compiled
+    return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_discs(
+    state: NDArray[np.uint64], need: NDArray[np.bool_], out: NDArray[np.float64]
+) -> None:  # pragma: no cover - compiled
+    """Unit-disc points (M, 2 aircraft, 2) where ``need`` (M, 2), from one stream.
+
+    xoroshiro128++ (Blackman & Vigna) on ``state`` (2,), advanced in place;
+    rejection in the square [-1, 1)².
+    """
+    s0, s1 = state[0], state[1]
+    for c in range(need.shape[0]):
+        for side in range(2):
+            if not need[c, side]:
+                continue
+            while True:
+                word = _rotl(s0 + s1, 17) + s0
+                s1 ^= s0
+                s0 = _rotl(s0, 49) ^ s1 ^ (s1 << np.uint64(21))
+                s1 = _rotl(s1, 28)
+                # Through int64 (exact below 2^32): uint64 -> float is the slower conversion.
+                x = float(np.int64(word >> np.uint64(32))) * _TO_UNIT - 1.0
+                y = float(np.int64(word & np.uint64(0xFFFFFFFF))) * _TO_UNIT - 1.0
+                if x * x + y * y < 1.0:
+                    out[c, side, 0] = x
+                    out[c, side, 1] = y
+                    break
+    state[0], state[1] = s0, s1
 
 
 @numba.njit(cache=True, nogil=True)
@@ -91,149 +99,140 @@ def cone_conflicts(
 
     Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels).
     Cone pair b draws level i of trial t from row ``draw_row[b]`` (B,) and
-    column ``level_column[b, i]`` (B, N): pairs given the same row and column
-    share that draw. ``candidates`` (B, N, N) level pairs to compare;
-    ``limit_sq`` = D_s². With ``aligned``, candidate (i, i) is the segment of
-    relative motion from level i-1 (the vertices for i = 0) to level i,
-    checked at its closest point. ``seed``: a non-negative integer; the same
-    seed gives the same flags.
+    column ``level_column[b, i]`` (B, N), both ≥ 0: pairs given the same row
+    and column share that draw. ``candidates`` (B, N, N) level pairs to
+    compare; ``limit_sq`` = D_s². With ``aligned``, candidate (i, i) is the
+    segment of relative motion from level i-1 (the vertices for i = 0) to
+    level i, checked at its closest point. ``seed``: a non-negative integer;
+    the same seed gives the same flags.
     """
     n_batch, n_levels = level_column.shape
     out = np.zeros((n_batch, trials), dtype=np.bool_)
+    if n_batch == 0:
+        return out
     _, _, counts, needed_a, needed_b = _candidate_pairs(candidates, aligned)
-    centre_a = np.zeros((n_levels, 3))
-    centre_b = np.zeros((n_levels, 3))
-    # Any-pair: B's points by coordinate (contiguous in j, so the distance loop
-    # vectorises) and a penalty that is 0 for a candidate pair and +inf otherwise.
-    points_b = np.zeros((3, n_levels))
-    penalty = np.where(candidates, 0.0, np.inf)
-    first = np.zeros(n_levels, dtype=np.int64)
-    last = np.zeros(n_levels, dtype=np.int64)
-    root = _mix(np.uint64(seed))
+    n_rows = draw_row.max() + 1
+    n_columns = level_column.max() + 1
+    # Level centres of every cone pair, once.
+    centre_a = np.empty((n_batch, n_levels, 3))
+    centre_b = np.empty((n_batch, n_levels, 3))
     for b in range(n_batch):
-        if counts[b] == 0:
-            continue
         for i in range(n_levels):
             fraction = (i + 1) / n_levels
             for k in range(3):
-                centre_a[i, k] = vertex_a[b, k] + length_a[b] * fraction * axis_a[b, k]
-                centre_b[i, k] = vertex_b[b, k] + length_b[b] * fraction * axis_b[b, k]
-            # The span of candidate columns of row i (candidates form a band).
-            first[i], last[i] = n_levels, 0
-            for j in range(n_levels):
-                if candidates[b, i, j]:
-                    first[i] = min(first[i], j)
-                    last[i] = j + 1
-        row_key = _mix(root + np.uint64(draw_row[b] + 1) * _GOLDEN)
+                centre_a[b, i, k] = vertex_a[b, k] + length_a[b] * fraction * axis_a[b, k]
+                centre_b[b, i, k] = vertex_b[b, k] + length_b[b] * fraction * axis_b[b, k]
+    # The pairs of each row (a counting sort), and the draws the row needs.
+    row_start = np.zeros(n_rows + 1, dtype=np.int64)
+    for b in range(n_batch):
+        row_start[draw_row[b] + 1] += 1
+    for r in range(n_rows):
+        row_start[r + 1] += row_start[r]
+    members = np.empty(n_batch, dtype=np.int64)
+    fill = row_start[:-1].copy()
+    for b in range(n_batch):
+        members[fill[draw_row[b]]] = b
+        fill[draw_row[b]] += 1
+    need = np.zeros((n_columns, 2), dtype=np.bool_)
+    discs = np.zeros((n_columns, 2, 2))
+    points_a = np.zeros((n_levels, 3))
+    points_b = np.zeros((n_levels, 3))
+    state = np.zeros(2, dtype=np.uint64)
+    root = _mix(np.uint64(seed))
+    for r in range(n_rows):
+        if row_start[r] == row_start[r + 1]:
+            continue
+        need[:] = False
+        for slot in range(row_start[r], row_start[r + 1]):
+            b = members[slot]
+            if counts[b] == 0:
+                continue
+            for i in range(n_levels):
+                need[level_column[b, i], 0] |= needed_a[b, i]
+                need[level_column[b, i], 1] |= needed_b[b, i]
+        row_key = _mix(root + np.uint64(r + 1) * _GOLDEN)
         for t in range(trials):
-            trial_key = _mix(row_key + np.uint64(t + 1) * _GOLDEN)
-            if aligned:
-                out[b, t] = _aligned_trial(
-                    b,
-                    trial_key,
-                    vertex_a,
-                    vertex_b,
-                    radius_a,
-                    radius_b,
-                    basis_a,
-                    basis_b,
-                    centre_a,
-                    centre_b,
-                    level_column,
-                    needed_a,
-                    candidates,
-                    limit_sq,
-                )
-            else:
-                out[b, t] = _any_pair_trial(
-                    b,
-                    trial_key,
-                    radius_a,
-                    radius_b,
-                    basis_a,
-                    basis_b,
-                    centre_a,
-                    centre_b,
-                    level_column,
-                    needed_a,
-                    needed_b,
-                    penalty,
-                    first,
-                    last,
-                    points_b,
-                    limit_sq,
-                )
+            trial_key = row_key + np.uint64(t + 1) * _GOLDEN * _GOLDEN
+            state[0] = _mix(trial_key)
+            state[1] = _mix(trial_key + _GOLDEN) | np.uint64(1)  # never the all-zero state
+            _fill_discs(state, need, discs)
+            for slot in range(row_start[r], row_start[r + 1]):
+                b = members[slot]
+                if counts[b] == 0:
+                    continue
+                if aligned:
+                    out[b, t] = _aligned_trial(
+                        b,
+                        vertex_a,
+                        vertex_b,
+                        radius_a,
+                        radius_b,
+                        basis_a,
+                        basis_b,
+                        centre_a,
+                        centre_b,
+                        level_column,
+                        discs,
+                        needed_a,
+                        candidates,
+                        limit_sq,
+                    )
+                else:
+                    _place(
+                        b, 0, centre_a, radius_a, basis_a, level_column, discs, needed_a, points_a
+                    )
+                    _place(
+                        b, 1, centre_b, radius_b, basis_b, level_column, discs, needed_b, points_b
+                    )
+                    out[b, t] = _pairs_conflict(points_a, points_b, candidates[b], limit_sq)
     return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _point(
+def _place(
     b: int,
-    i: int,
-    trial_key: np.uint64,
-    index: int,
+    side: int,
     centre: NDArray[np.float64],
     radius: NDArray[np.float64],
     basis: NDArray[np.float64],
-) -> tuple[float, float, float]:  # pragma: no cover - compiled
-    """Level i's point of cone b: draw ``index`` of the trial in its disc."""
-    x, y = _disc(trial_key, index)
-    u = radius[b, i] * x
-    v = radius[b, i] * y
-    return (
-        centre[i, 0] + u * basis[b, 0, 0] + v * basis[b, 1, 0],
-        centre[i, 1] + u * basis[b, 0, 1] + v * basis[b, 1, 1],
-        centre[i, 2] + u * basis[b, 0, 2] + v * basis[b, 1, 2],
-    )
+    level_column: NDArray[np.int64],
+    discs: NDArray[np.float64],
+    needed: NDArray[np.bool_],
+    out: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    """Cone b's point at each needed level: its disc draw scaled into the level's disc."""
+    for i in range(centre.shape[1]):
+        if not needed[b, i]:
+            continue
+        c = level_column[b, i]
+        u = radius[b, i] * discs[c, side, 0]
+        v = radius[b, i] * discs[c, side, 1]
+        for k in range(3):
+            out[i, k] = centre[b, i, k] + u * basis[b, 0, k] + v * basis[b, 1, k]
 
 
 @numba.njit(cache=True, nogil=True)
-def _any_pair_trial(
-    b: int,
-    trial_key: np.uint64,
-    radius_a: NDArray[np.float64],
-    radius_b: NDArray[np.float64],
-    basis_a: NDArray[np.float64],
-    basis_b: NDArray[np.float64],
-    centre_a: NDArray[np.float64],
-    centre_b: NDArray[np.float64],
-    level_column: NDArray[np.int64],
-    needed_a: NDArray[np.bool_],
-    needed_b: NDArray[np.bool_],
-    penalty: NDArray[np.float64],
-    first: NDArray[np.int64],
-    last: NDArray[np.int64],
+def _pairs_conflict(
+    points_a: NDArray[np.float64],
     points_b: NDArray[np.float64],
+    candidates: NDArray[np.bool_],
     limit_sq: float,
 ) -> bool:  # pragma: no cover - compiled
-    # B's points first, then A's level by level against all of them, stopping at
-    # the first level closer than D_s to any candidate of B. A level not needed
-    # keeps a stale point, which an infinite penalty hides.
-    n_levels = centre_a.shape[0]
-    for j in range(n_levels):
-        if needed_b[b, j]:
-            index = 2 * level_column[b, j] + 1
-            x, y, z = _point(b, j, trial_key, index, centre_b, radius_b, basis_b)
-            points_b[0, j], points_b[1, j], points_b[2, j] = x, y, z
+    n_levels = points_a.shape[0]
     for i in range(n_levels):
-        if not needed_a[b, i]:
-            continue
-        ax, ay, az = _point(b, i, trial_key, 2 * level_column[b, i], centre_a, radius_a, basis_a)
-        closest = np.inf
-        for j in range(first[i], last[i]):
-            dx = ax - points_b[0, j]
-            dy = ay - points_b[1, j]
-            dz = az - points_b[2, j]
-            closest = min(closest, dx * dx + dy * dy + dz * dz + penalty[b, i, j])
-        if closest < limit_sq:
-            return True
+        for j in range(n_levels):
+            if candidates[i, j]:
+                dx = points_a[i, 0] - points_b[j, 0]
+                dy = points_a[i, 1] - points_b[j, 1]
+                dz = points_a[i, 2] - points_b[j, 2]
+                if dx * dx + dy * dy + dz * dz < limit_sq:
+                    return True
     return False
 
 
 @numba.njit(cache=True, nogil=True)
 def _aligned_trial(
     b: int,
-    trial_key: np.uint64,
     vertex_a: NDArray[np.float64],
     vertex_b: NDArray[np.float64],
     radius_a: NDArray[np.float64],
@@ -243,6 +242,7 @@ def _aligned_trial(
     centre_a: NDArray[np.float64],
     centre_b: NDArray[np.float64],
     level_column: NDArray[np.int64],
+    discs: NDArray[np.float64],
     needed: NDArray[np.bool_],
     candidates: NDArray[np.bool_],
     limit_sq: float,
@@ -253,22 +253,20 @@ def _aligned_trial(
     px = vertex_a[b, 0] - vertex_b[b, 0]
     py = vertex_a[b, 1] - vertex_b[b, 1]
     pz = vertex_a[b, 2] - vertex_b[b, 2]
-    for i in range(centre_a.shape[0]):
+    for i in range(centre_a.shape[1]):
         if not needed[b, i]:
             continue
-        column = level_column[b, i]
-        xa, ya = _disc(trial_key, 2 * column)
-        xb, yb = _disc(trial_key, 2 * column + 1)
-        ua, va = radius_a[b, i] * xa, radius_a[b, i] * ya
-        ub, vb = radius_b[b, i] * xb, radius_b[b, i] * yb
-        cx = (centre_a[i, 0] + ua * basis_a[b, 0, 0] + va * basis_a[b, 1, 0]) - (
-            centre_b[i, 0] + ub * basis_b[b, 0, 0] + vb * basis_b[b, 1, 0]
+        c = level_column[b, i]
+        ua, va = radius_a[b, i] * discs[c, 0, 0], radius_a[b, i] * discs[c, 0, 1]
+        ub, vb = radius_b[b, i] * discs[c, 1, 0], radius_b[b, i] * discs[c, 1, 1]
+        cx = (centre_a[b, i, 0] + ua * basis_a[b, 0, 0] + va * basis_a[b, 1, 0]) - (
+            centre_b[b, i, 0] + ub * basis_b[b, 0, 0] + vb * basis_b[b, 1, 0]
         )
-        cy = (centre_a[i, 1] + ua * basis_a[b, 0, 1] + va * basis_a[b, 1, 1]) - (
-            centre_b[i, 1] + ub * basis_b[b, 0, 1] + vb * basis_b[b, 1, 1]
+        cy = (centre_a[b, i, 1] + ua * basis_a[b, 0, 1] + va * basis_a[b, 1, 1]) - (
+            centre_b[b, i, 1] + ub * basis_b[b, 0, 1] + vb * basis_b[b, 1, 1]
         )
-        cz = (centre_a[i, 2] + ua * basis_a[b, 0, 2] + va * basis_a[b, 1, 2]) - (
-            centre_b[i, 2] + ub * basis_b[b, 0, 2] + vb * basis_b[b, 1, 2]
+        cz = (centre_a[b, i, 2] + ua * basis_a[b, 0, 2] + va * basis_a[b, 1, 2]) - (
+            centre_b[b, i, 2] + ub * basis_b[b, 0, 2] + vb * basis_b[b, 1, 2]
         )
         if candidates[b, i, i]:
             sx, sy, sz = cx - px, cy - py, cz - pz
