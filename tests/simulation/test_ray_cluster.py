@@ -16,7 +16,7 @@ from muas.simulation.campaign import CHECKPOINT
 from muas.simulation.wiring import with_tdc
 
 pytest.importorskip("ray")
-from muas.simulation.cluster import LocalRayCluster  # noqa: E402
+from muas.simulation.cluster import LocalRayCluster
 
 TIMING = ["mean_solve_ms", "max_solve_ms"]  # wall time: not part of the result
 
@@ -77,7 +77,8 @@ def test_a_worker_node_killed_mid_campaign_loses_and_duplicates_nothing(  # type
         address=cluster.address,
         progress=kill_after_two,
     )
-    assert killed and killed[0] >= 1  # the raylet (and its workers) were killed
+    assert killed
+    assert killed[0] >= 1
     assert cluster.cpus() == 1  # the head saw the node go
     assert runs["error"].isna().all()
     pd.testing.assert_frame_equal(_rows(runs), _rows(local))

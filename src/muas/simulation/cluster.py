@@ -14,6 +14,7 @@ Needs Ray (``pip install 'muas[cluster]'``); nothing is started at import.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -160,10 +161,8 @@ class LocalRayCluster:
         raylets = [pid for pid, line in _processes() if "raylet" in line and flag in line]
         children = [pid for pid, _ in _processes() if _parent(pid) in raylets]
         for pid in (*raylets, *children):
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
         node.alive = False
         return len(raylets) + len(children)
 
