@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from muas.control import DEFAULT, ControlProblem, IntruderForecast, make_controller
-from muas.control.risk_mpc import RiskMpcController, RiskMpcSettings, give_way_side
+from muas.control.risk_mpc import RiskMpcController, RiskMpcSettings, give_way_side, plan_side
 from muas.errors import MuasInputError
 from muas.prediction.priors import physical_predictor
 from muas.simulation import Encounter, parse_method, simulate
@@ -29,6 +29,29 @@ def test_give_way_side_is_behind_a_crossing_intruder_and_right_head_on() -> None
     np.testing.assert_allclose(give_way_side(own, overtaking, 30.0), [0.0, -1.0, 0.0])
     from_north = np.array([0.0, -50.0, 0.0])
     np.testing.assert_allclose(give_way_side(own, from_north, 30.0), [0.0, 1.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    ("miss_m", "keep_side_m", "expected"),
+    [
+        (-150.0, 75.0, [0.0, 1.0, 0.0]),  # passing clear on the right: keep it, widen the miss
+        (150.0, 75.0, [0.0, -1.0, 0.0]),  # clear on the left: keep it
+        (-30.0, 75.0, [0.0, -1.0, 0.0]),  # near: give way to the right, head-on
+        (-150.0, math.inf, [0.0, -1.0, 0.0]),  # the give-way rule alone crosses its track
+    ],
+)
+def test_the_plan_keeps_a_clear_side_and_gives_way_when_near(
+    miss_m: float, keep_side_m: float, expected: list[float]
+) -> None:
+    # UAV east at 20 m/s; a head-on intruder at 50 m/s passing miss_m north of its path
+    # (negative: south, on the UAV's right) about 17 s ahead.
+    t = np.arange(21)[:, None] * 1.0
+    reference = np.hstack(
+        [t * [20.0, 0.0, 0.0] + [0.0, 0.0, 300.0], np.tile([20.0, 0, 0], (21, 1))]
+    )
+    intruder = np.array([1200.0, miss_m, 300.0]) + t * [-50.0, 0.0, 0.0]
+    side = plan_side(reference, intruder, 1.0, RiskMpcSettings(keep_side_m=keep_side_m))
+    np.testing.assert_allclose(side, expected, atol=0.1)  # CPA between 1 s samples
 
 
 def test_the_controller_honours_the_contract_and_plans_from_the_forecast() -> None:

@@ -79,7 +79,7 @@ def test_a_worker_node_killed_mid_campaign_loses_and_duplicates_nothing(  # type
     )
     assert killed
     assert killed[0] >= 1
-    assert cluster.cpus() == 1  # the head saw the node go
+    cluster.wait_for_cpus(1)  # the head sees the node go (health checks; raises if not)
     assert runs["error"].isna().all()
     pd.testing.assert_frame_equal(_rows(runs), _rows(local))
     lines = [json.loads(line) for line in (out / CHECKPOINT).read_text().splitlines()]

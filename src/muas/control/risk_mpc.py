@@ -68,6 +68,13 @@ class RiskMpcSettings:
     """Cap on the chance-constraint margin, m: a forecast spread of hundreds of metres
     20 s ahead would otherwise push the plan far off its path for an event that the
     next forecasts (1 s later, nearer and tighter) will resolve."""
+    keep_side_m: float = 75.0
+    """When the forecast already passes the intruder this far off the UAV's path at the
+    closest approach (horizontally, m), the plan keeps that side (widens the miss) instead
+    of the give-way side: turning to the give-way side there means crossing the intruder's
+    path, and did so into 4 of the 5 NMACs of risk-mpc on 1 000 encounter-model encounters
+    (misses of 125–220 m that the UAV closed to 14–51 m). Below it the give-way rule
+    decides (the default suite's near-collisions, misses of 0–3 m, are all below)."""
     plan_separation_m: float = 160.0
     """Separation the strategic plan keeps from the forecast path, m (before the margin;
     at least d_min). 160 m is past the NMAC volume's 500 ft (152.4 m): the plan aims to
@@ -86,6 +93,8 @@ class RiskMpcSettings:
             raise MuasInputError(
                 f"risk-mpc plan_separation_m must be >= 0, got {self.plan_separation_m}"
             )
+        if not self.keep_side_m >= 0:
+            raise MuasInputError(f"risk-mpc keep_side_m must be >= 0, got {self.keep_side_m}")
         if not self.max_margin_m >= 0:
             raise MuasInputError(f"risk-mpc max_margin_m must be >= 0, got {self.max_margin_m}")
 
@@ -123,6 +132,29 @@ def give_way_side(
         return side
     behind: FloatArray = -b / nb
     return behind
+
+
+def plan_side(
+    reference: FloatArray, intruder: FloatArray, step_s: float, settings: RiskMpcSettings
+) -> FloatArray:
+    """Unit horizontal direction (3,) the plan keeps the UAV from the intruder.
+
+    ``reference`` (S, 6) the UAV's nominal states and ``intruder`` (S, 3) the forecast
+    positions at the same times, ``step_s`` apart. At the forecast closest approach:
+    where the intruder already passes at least ``keep_side_m`` off the path, the side it
+    passes on (widen the miss); nearer, :func:`give_way_side`.
+    """
+    h = len(intruder) - 1
+    k = int(np.argmin(np.linalg.norm(reference[:, :3] - intruder, axis=1)))
+    k = min(max(k, 1), h - 1)
+    offset = reference[k, :3] - intruder[k]
+    offset[2] = 0.0
+    miss = float(np.linalg.norm(offset))
+    if miss >= settings.keep_side_m:
+        kept: FloatArray = offset / miss
+        return kept
+    intruder_velocity = (intruder[k + 1] - intruder[k - 1]) / (2 * step_s)
+    return give_way_side(reference[k, 3:], intruder_velocity, settings.head_on_deg)
 
 
 def make_planning_controller(
@@ -231,11 +263,7 @@ class RiskMpcController:
             guess = _interpolate(self._plan_times, self._plan, self._plan_age_s + offsets)[1:, :3]
         if self._side is None:
             # The side is chosen once per conflict, at its first plan (hysteresis by design).
-            distance = np.linalg.norm(reference[:, :3] - intruder, axis=1)
-            k = int(np.argmin(distance))
-            k = min(max(k, 1), h - 1)
-            intruder_velocity = (intruder[k + 1] - intruder[k - 1]) / (2 * step)
-            self._side = give_way_side(reference[k, 3:], intruder_velocity, self.risk.head_on_deg)
+            self._side = plan_side(reference, intruder, step, self.risk)
         # Normals: from the intruder to the guess, biased to the chosen side by the
         # separation needed, so that near the closest approach they point to that side.
         need = self.settings.d_min_m + margin
