@@ -284,3 +284,23 @@ def test_the_help_test_covers_every_command() -> None:
     source = Path(__file__).read_text(encoding="utf-8")
     missing = [name for name in COMMANDS if f'"{name}",' not in source]
     assert not missing
+
+
+def test_train_on_generated_and_real_tables(small_dataset, adsb_dir: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from muas.data import import_state_vectors
+
+    generated, real = tmp_path / "jsbsim.parquet", tmp_path / "rega_zh.parquet"
+    write_table(small_dataset, generated)
+    write_table(import_state_vectors([adsb_dir / "rega_zh.json.gz"])[0], real)
+    out = tmp_path / "models"
+    args = ("--data", str(generated), "--data", str(real), "--network", "cnn", "--epochs", "1")
+    result = muas("train", *args, "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    config = json.loads((out / "config.json").read_text())
+    sources = config["data"]["sources"]
+    assert [s["name"] for s in sources] == ["jsbsim", "rega_zh"]
+    assert [s["step_s"] for s in sources] == [0.1, 1.0]
+    twice = muas("train", "--data", str(real), "--data", str(real), "--out", str(tmp_path / "m2"))
+    assert twice.returncode == 2
+    assert "given twice" in twice.stderr
+    assert not (tmp_path / "m2").exists()

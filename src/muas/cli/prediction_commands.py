@@ -11,6 +11,7 @@ import click
 
 from muas.cli.progress import progress_bar
 from muas.data import read_table
+from muas.data.combine import combine_tables, source_names
 from muas.data.io import atomic_directory, check_output_directory
 from muas.errors import MuasInputError
 from muas.prediction.evaluation import (
@@ -32,7 +33,15 @@ log = logging.getLogger("muas")
 
 
 @click.command("train")
-@click.option("--data", required=True, type=click.Path(path_type=Path), help="Trajectory table.")
+@click.option(
+    "--data",
+    "data",
+    required=True,
+    multiple=True,
+    type=click.Path(path_type=Path),
+    help="Trajectory table; repeat to train on several (each at its own step, ids "
+    "prefixed with the file's name).",
+)
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Model directory.")
 @click.option(
     "--preset",
@@ -56,7 +65,12 @@ log = logging.getLogger("muas")
     help="Networks to train.",
 )
 def train(
-    data: Path, out: Path, preset: str, epochs: int | None, seed: int, networks: tuple[str, ...]
+    data: tuple[Path, ...],
+    out: Path,
+    preset: str,
+    epochs: int | None,
+    seed: int,
+    networks: tuple[str, ...],
 ) -> None:
     """Train the CNN, LSTM and EKF-LSTM and calibrate CV, CTR and EKF.
 
@@ -68,10 +82,12 @@ def train(
     \b
     Example:
       muas train --data maneuvers.parquet --out models/ --epochs 60
+      muas train --data maneuvers.parquet --data adsb.parquet --out models/
     """
     check_output_directory(out, "config.json")
-    table = read_table(data)
     plan = TrainingPlan(preset=preset, epochs=epochs, seed=seed, networks=networks)
+    names = source_names(data)
+    table = combine_tables([read_table(p) for p in data], names, plan.step_s)
     with contextlib.ExitStack() as stack:
 
         def on_epoch(name: str) -> EpochCallback:

@@ -189,6 +189,8 @@ def train_models(
         data={
             "trajectories": table.n_trajectories,
             "rows": len(table),
+            # Several tables (muas.data.combine): each source's name, size and step.
+            **({"sources": table.metadata["sources"]} if "sources" in table.metadata else {}),
             # What a campaign checks its intruders against (SPEC §9: never the
             # trajectories the predictor learned from), by content.
             "trajectory_fingerprints": table_fingerprints(
