@@ -49,7 +49,7 @@ def test_generated_and_real_adsb_combine(small_dataset, adsb_dir: Path) -> None:
     real, _ = import_state_vectors([adsb_dir / "rega_zh.json.gz"])
     combined = combine_tables([small_dataset, real], ["jsbsim", "rega_zh"], 1.0)
     assert combined.n_trajectories == small_dataset.n_trajectories + real.n_trajectories
-    assert not combined.has_velocities or small_dataset.has_velocities and real.has_velocities
+    assert combined.has_velocities == (small_dataset.has_velocities and real.has_velocities)
     assert combined.frame["interpolated"].dtype == bool
     assert combined.frame["interpolated"].any()  # the import bridged some gaps
     by_source = combined.frame["traj_id"].str.split("/").str[0].value_counts()
