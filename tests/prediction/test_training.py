@@ -124,3 +124,47 @@ def test_tracker_filters_noisy_measurements(small_bundle: ModelBundle) -> None:
             errors_raw.append(np.linalg.norm(measured - truth[k], axis=-1))
             errors_filtered.append(np.linalg.norm(filtered - truth[k], axis=-1))
     assert np.mean(errors_filtered) < np.mean(errors_raw)
+
+
+def test_the_speed_representation_trains_saves_and_loads(
+    small_dataset: TrajectoryTable, tmp_path: Path
+) -> None:
+    from muas.prediction.pipeline import TrainingPlan, train_models
+    from muas.prediction.representation import SpeedNormalised
+    from muas.prediction.store import save_bundle
+
+    plan = TrainingPlan(epochs=2, seed=0, networks=("cnn",), representation="speed")
+    bundle = train_models(small_dataset, plan)
+    cnn = bundle.predictors["cnn"]
+    assert isinstance(cnn, NeuralPredictor)
+    assert isinstance(cnn.representation, SpeedNormalised)
+    assert bundle.train_settings["cnn"].representation == "speed"
+    loaded = load_bundle(save_bundle(bundle, tmp_path / "model"))
+    config = json.loads((tmp_path / "model" / "config.json").read_text())
+    assert config["networks"]["cnn"]["input_channels"] == 4
+    history = np.cumsum(np.ones((3, 10, 3)) * [35.0, 10.0, 0.5], axis=1)
+    np.testing.assert_allclose(
+        loaded.predictors["cnn"].forecast(history).mean, cnn.forecast(history).mean, rtol=1e-6
+    )
+
+
+def test_a_model_directory_without_input_channels_loads_with_three(
+    saved_bundle: Path, small_bundle: ModelBundle, tmp_path: Path
+) -> None:
+    # Directories written before the speed representation have no input_channels.
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(saved_bundle, old)
+    config = json.loads((old / "config.json").read_text())
+    for spec in config["networks"].values():
+        assert spec.pop("input_channels") == 3
+    (old / "config.json").write_text(json.dumps(config))
+    history = np.cumsum(np.ones((2, 10, 3)) * [35.0, 10.0, 0.5], axis=1)
+    loaded = load_bundle(old)
+    for name in config["networks"]:
+        np.testing.assert_allclose(
+            loaded.predictors[name].forecast(history).mean,
+            small_bundle.predictors[name].forecast(history).mean,
+            rtol=1e-6,
+        )

@@ -24,6 +24,7 @@ from muas.prediction.evaluation import (
 from muas.prediction.fusion import EkfLstmPredictor
 from muas.prediction.pipeline import PRESETS, TrainingPlan, train_models, train_settings
 from muas.prediction.registry import NETWORKS
+from muas.prediction.representation import REPRESENTATIONS
 from muas.prediction.store import load_bundle, save_bundle
 from muas.prediction.training import EpochCallback
 from muas.reporting.figures import prediction_figures
@@ -53,6 +54,13 @@ log = logging.getLogger("muas")
 )
 @click.option("--epochs", type=int, default=None, help="Maximum epochs (default: the preset's).")
 @click.option(
+    "--representation",
+    type=click.Choice(REPRESENTATIONS),
+    default=None,
+    help="Override the preset's network input: absolute (the paper's), track (heading- "
+    "and position-invariant), speed (also speed-invariant, the speed as an input).",
+)
+@click.option(
     "--seed", default=0, show_default=True, type=int, help="Split, init and shuffle seed."
 )
 @click.option(
@@ -69,6 +77,7 @@ def train(
     out: Path,
     preset: str,
     epochs: int | None,
+    representation: str | None,
     seed: int,
     networks: tuple[str, ...],
 ) -> None:
@@ -85,7 +94,13 @@ def train(
       muas train --data maneuvers.parquet --data adsb.parquet --out models/
     """
     check_output_directory(out, "config.json")
-    plan = TrainingPlan(preset=preset, epochs=epochs, seed=seed, networks=networks)
+    plan = TrainingPlan(
+        preset=preset,
+        epochs=epochs,
+        seed=seed,
+        networks=networks,
+        representation=representation,  # type: ignore[arg-type]
+    )
     names = source_names(data)
     table = combine_tables([read_table(p) for p in data], names, plan.step_s)
     with contextlib.ExitStack() as stack:

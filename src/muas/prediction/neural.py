@@ -45,19 +45,21 @@ class NetworkSettings:
 
 
 class SequenceNet(nn.Module):
-    """LSTM or 1-D CNN over an input sequence (n, L_in, 3) -> (n, out_steps, 3)."""
+    """LSTM or 1-D CNN over an input sequence (n, L_in, C) -> (n, out_steps, 3)."""
 
-    def __init__(self, settings: NetworkSettings, input_length: int) -> None:
+    def __init__(
+        self, settings: NetworkSettings, input_length: int, input_channels: int = 3
+    ) -> None:
         super().__init__()
         self.settings = settings
         out = settings.out_steps * 3
         self.head: nn.Module
         if settings.architecture == "lstm":
-            self.lstm = nn.LSTM(3, settings.hidden, settings.layers, batch_first=True)
+            self.lstm = nn.LSTM(input_channels, settings.hidden, settings.layers, batch_first=True)
             self.head = nn.Linear(settings.hidden, out)
         else:
             convolutions: list[nn.Module] = []
-            channels = 3
+            channels = input_channels
             for _ in range(settings.layers):
                 convolutions += [nn.Conv1d(channels, settings.hidden, 3, padding=1), nn.ReLU()]
                 channels = settings.hidden

@@ -28,7 +28,7 @@ from muas.prediction.fusion import FusionChoice, fit_fusion
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, OutputMode
 from muas.prediction.registry import NETWORKS
-from muas.prediction.representation import RepresentationName
+from muas.prediction.representation import REPRESENTATIONS, RepresentationName
 from muas.prediction.training import EpochCallback, TrainLog, TrainSettings, train_network
 
 log = logging.getLogger("muas")
@@ -78,6 +78,8 @@ class TrainingPlan:
     step_s: float = DEFAULT_WINDOW.step_s
     networks: tuple[str, ...] = NETWORKS
     patience: int = 10
+    representation: RepresentationName | None = None
+    """Override the preset's input representation (``absolute``, ``track``, ``speed``)."""
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
@@ -87,6 +89,11 @@ class TrainingPlan:
         unknown = set(self.networks) - set(NETWORKS)
         if unknown:
             raise MuasInputError(f"unknown network {sorted(unknown)[0]!r} ({', '.join(NETWORKS)})")
+        if self.representation is not None and self.representation not in REPRESENTATIONS:
+            raise MuasInputError(
+                f"unknown representation {self.representation!r} "
+                f"(choose from {', '.join(REPRESENTATIONS)})"
+            )
         if self.epochs is not None and self.epochs < 1:
             raise MuasInputError(f"--epochs must be >= 1, got {self.epochs}")
 
@@ -125,7 +132,7 @@ def train_settings(plan: TrainingPlan, architecture: str) -> TrainSettings:
     )
     return TrainSettings(
         network=network,
-        representation=preset.representation,
+        representation=plan.representation or preset.representation,
         learning_rate=preset.learning_rate,
         max_epochs=plan.epochs or preset.max_epochs,
         history_noise_m=preset.history_noise_m,

@@ -13,7 +13,16 @@ relative to the last history sample, in that frame and on those scales. A
 translated and rotated history gives the translated and rotated forecast,
 exactly.
 
-In both, output k is the position k steps ahead, so one network shape serves
+``speed`` (also speed-invariant): as ``track``, but every window's
+displacements are divided by its own ground speed per step (the history's
+least-squares ground velocity, at least 0.5 m per step), so a coordinated
+turn of one rate looks the same to the network at 25, 60 or 130 m/s; the
+speed itself is a fourth input channel, log-scaled and standardised on the
+training split (gliders, GA and airliners behave differently). A history
+scaled by c about its last sample gives the forecast scaled by c (the fourth
+channel aside), exactly.
+
+In all three, output k is the position k steps ahead, so one network shape serves
 one-step (k = 1 only) and direct (all H at once) outputs.
 """
 
@@ -28,7 +37,8 @@ import numpy as np
 from muas.errors import MuasInputError
 from muas.types import FloatArray
 
-RepresentationName = Literal["absolute", "track"]
+RepresentationName = Literal["absolute", "track", "speed"]
+REPRESENTATIONS: tuple[RepresentationName, ...] = ("absolute", "track", "speed")
 
 
 @dataclass(frozen=True)
@@ -73,7 +83,7 @@ class Representation(Protocol):
     def name(self) -> str: ...
 
     def inputs(self, history: FloatArray) -> FloatArray:
-        """Network input (n, L_in, 3) for histories (n, L, 3)."""
+        """Network input (n, L_in, C) for histories (n, L, 3); C = 3 or 4 channels."""
         ...
 
     def targets(self, history: FloatArray, future: FloatArray) -> FloatArray:
@@ -164,12 +174,75 @@ class TrackAligned:
         return {"name": self.name, "scale": list(self.scale)}
 
 
+MIN_SPEED_M_PER_STEP = 0.5
+"""Floor of the speed a ``speed`` window is divided by (hover, a stopped target)."""
+
+
+def ground_speed(history: FloatArray) -> FloatArray:
+    """Least-squares ground speed (n,) of histories (n, L, 3), metres per step."""
+    steps = np.arange(history.shape[1], dtype=float)
+    centred = steps - steps.mean()
+    velocity = np.einsum("l,nld->nd", centred, history[..., :2]) / np.sum(centred**2)
+    speed: FloatArray = np.hypot(velocity[:, 0], velocity[:, 1])
+    return speed
+
+
+@dataclass(frozen=True)
+class SpeedNormalised:
+    """Track-frame displacements in units of the window's own speed, and the speed."""
+
+    log_speed_mean: float
+    log_speed_std: float
+    name: str = "speed"
+
+    @classmethod
+    def fit(cls, history: FloatArray, future: FloatArray) -> SpeedNormalised:
+        log_speed = np.log(cls._speed(history))
+        return cls(float(np.mean(log_speed)), max(float(np.std(log_speed)), 1e-3))
+
+    @staticmethod
+    def _speed(history: FloatArray) -> FloatArray:
+        result: FloatArray = np.maximum(ground_speed(history), MIN_SPEED_M_PER_STEP)
+        return result
+
+    def _scaled(self, vectors: FloatArray, history: FloatArray) -> FloatArray:
+        scaled: FloatArray = (
+            rotate(vectors, -track_angle(history)) / self._speed(history)[:, None, None]
+        )
+        return scaled
+
+    def inputs(self, history: FloatArray) -> FloatArray:
+        steps = self._scaled(np.diff(history, axis=1), history)
+        speed = (np.log(self._speed(history)) - self.log_speed_mean) / self.log_speed_std
+        channel = np.broadcast_to(speed[:, None, None], (*steps.shape[:2], 1))
+        return np.concatenate([steps, channel], axis=-1)
+
+    def targets(self, history: FloatArray, future: FloatArray) -> FloatArray:
+        return self._scaled(future - history[:, -1:], history)
+
+    def positions(self, history: FloatArray, outputs: FloatArray) -> FloatArray:
+        relative = rotate(outputs * self._speed(history)[:, None, None], track_angle(history))
+        result: FloatArray = history[:, -1:] + relative
+        return result
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "log_speed_mean": self.log_speed_mean,
+            "log_speed_std": self.log_speed_std,
+        }
+
+
 def fit_representation(
     name: RepresentationName, history: FloatArray, future: FloatArray
 ) -> Representation:
     """Fit the named representation on training windows."""
     if name == "absolute":
         return AbsoluteMinMax.fit(history, future)
+    if name == "speed":
+        return SpeedNormalised.fit(history, future)
+    if name != "track":
+        raise MuasInputError(f"unknown representation {name!r} ({', '.join(REPRESENTATIONS)})")
     return TrackAligned.fit(history, future)
 
 
@@ -180,4 +253,6 @@ def representation_from_dict(data: dict[str, Any]) -> Representation:
     if data["name"] == "track":
         x, y, z = (float(v) for v in data["scale"])
         return TrackAligned((x, y, z))
+    if data["name"] == "speed":
+        return SpeedNormalised(float(data["log_speed_mean"]), float(data["log_speed_std"]))
     raise ValueError(f"unknown representation {data['name']!r}")

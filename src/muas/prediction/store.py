@@ -64,7 +64,8 @@ def save_bundle(bundle: ModelBundle, directory: str | Path) -> Path:
             networks[name] = {
                 "network": predictor.settings.to_dict(),
                 "representation": predictor.representation.to_dict(),
-                "input_length": _input_length(predictor),
+                "input_length": _input_shape(predictor)[0],
+                "input_channels": _input_shape(predictor)[1],
                 "train": bundle.train_settings[name].to_dict()
                 if name in bundle.train_settings
                 else None,
@@ -102,9 +103,11 @@ def save_bundle(bundle: ModelBundle, directory: str | Path) -> Path:
     return directory
 
 
-def _input_length(predictor: NeuralPredictor) -> int:
+def _input_shape(predictor: NeuralPredictor) -> tuple[int, int]:
+    """(L_in, channels) of the network's input."""
     probe = np.zeros((1, predictor.history, 3))
-    return int(predictor.representation.inputs(probe).shape[1])
+    shape = predictor.representation.inputs(probe).shape
+    return int(shape[1]), int(shape[2])
 
 
 def load_bundle(directory: str | Path) -> ModelBundle:
@@ -144,7 +147,9 @@ def load_bundle(directory: str | Path) -> ModelBundle:
     train_settings: dict[str, TrainSettings] = {}
     for name, spec in config["networks"].items():
         settings = NetworkSettings(**spec["network"])
-        net = SequenceNet(settings, int(spec["input_length"]))
+        # Directories written before the speed representation have 3 channels.
+        channels = int(spec.get("input_channels", 3))
+        net = SequenceNet(settings, int(spec["input_length"]), channels)
         weights = directory / f"{name}.pt"
         if not weights.is_file():
             raise ModelDirError(f"{directory}: {name}.pt is missing")

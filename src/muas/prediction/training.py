@@ -107,10 +107,15 @@ def train_network(
         x_train, y_train = torch.cat([x_train, x_noisy]), torch.cat([y_train, y_noisy])
     if settings.mirror and representation.name != "absolute":
         flip = torch.tensor([1.0, -1.0, 1.0])
-        x_train = torch.cat([x_train, x_train * flip])
+        # Only the cross-track channel changes sign (a speed channel does not).
+        flip_in = torch.ones(x_train.shape[2])
+        flip_in[1] = -1.0
+        x_train = torch.cat([x_train, x_train * flip_in])
         y_train = torch.cat([y_train, y_train * flip])
     x_val, y_val = prepare(val)
-    net = SequenceNet(settings.network, input_length=x_train.shape[1])
+    net = SequenceNet(
+        settings.network, input_length=x_train.shape[1], input_channels=x_train.shape[2]
+    )
     optimiser = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
     # Halve the step when validation stalls: fast early progress, fine convergence late.
     schedule = torch.optim.lr_scheduler.ReduceLROnPlateau(optimiser, factor=0.5, patience=3)
