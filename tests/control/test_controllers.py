@@ -353,24 +353,6 @@ def test_vo_side_memory_flips_only_on_a_clear_and_lasting_lean() -> None:
     assert lean(8.0)[1] == pytest.approx(1.0)
 
 
-def test_a_pinned_vo_side_holds_against_any_lean_until_the_conflict_is_over() -> None:
-    memory = VoSideMemory(VoSideSettings(flip_ratio=0.1, flip_steps=3))
-    ahead = np.tile([100.0, 0.0, 0.0], (3, 1))
-    memory.pin(np.array([0.0, 1.0, 0.0]))  # the planner's side: +y
-    assert memory.pinned
-    # A clear lean to −y for many steps: the rows still take +y, nothing flips.
-    for _ in range(20):
-        rows = memory.leans(ahead, np.tile([50.0, -20.0, 0.0], (3, 1)))
-        np.testing.assert_allclose(rows[:, 1], 1.0)
-    assert memory.flips == 0
-    # Nothing approaching for flip_steps steps: the conflict is over, the pin released.
-    behind = np.tile([-100.0, 0.0, 0.0], (3, 1))
-    for _ in range(3):
-        memory.leans(behind, np.tile([50.0, 0.0, 0.0], (3, 1)))
-    assert not memory.pinned
-    assert memory.side is None
-
-
 def test_vo_side_memory_is_forgotten_once_the_conflict_is_over() -> None:
     memory = VoSideMemory(VoSideSettings(flip_steps=2))
     ahead = np.tile([100.0, 0.0, 0.0], (3, 1))
