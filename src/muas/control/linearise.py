@@ -78,7 +78,6 @@ class VoSideMemory:
         self._side: FloatArray | None = None
         self._against = 0
         self._idle = 0
-        self._pinned = False
         self.flips = 0  # times the side has flipped since the last reset (for measurements)
 
     @property
@@ -91,22 +90,7 @@ class VoSideMemory:
         self._side = None
         self._against = 0
         self._idle = 0
-        self._pinned = False
         self.flips = 0
-
-    @property
-    def pinned(self) -> bool:
-        """A planner's side is held (:meth:`pin`)."""
-        return self._pinned
-
-    def pin(self, side: FloatArray) -> None:
-        """Hold ``side`` (3,) for this conflict: no lean chooses or flips it until the
-        conflict is over or :meth:`reset`. A planner that has chosen the side over a
-        longer horizon (``risk-mpc``'s strategic plan) passes it down so that the
-        short-horizon VO cannot take the other one."""
-        self._side = np.asarray(side, dtype=float).copy()
-        self._against = 0
-        self._pinned = True
 
     def leans(self, relative_position: FloatArray, relative_velocity: FloatArray) -> FloatArray:
         """The sides ŵ (K, 3) for the VO rows of one control step, and update the memory.
@@ -121,14 +105,12 @@ class VoSideMemory:
         if not approaching.any():
             self._idle += 1
             if self._idle >= s.flip_steps:  # the conflict is over
-                self._side, self._against, self._pinned = None, 0, False
+                self._side, self._against = None, 0
             return today
         self._idle = 0
         k = int(np.argmax(approaching))
         threshold = s.flip_ratio * float(np.linalg.norm(relative_velocity[k]))
-        if self._pinned and self._side is not None:
-            pass  # the planner's side holds (pin)
-        elif self._side is None:
+        if self._side is None:
             # A lean too small to be told from noise: give way to the right.
             clear = float(np.linalg.norm(lateral[k])) > threshold
             self._side = today[k] if clear else right_of(relative_position[k])

@@ -307,11 +307,5 @@ class RiskMpcController:
             reference = _interpolate(self._plan_times, self._plan, query)
             tactical = replace(tactical, reference=reference)
         self._plan_age_s += self._model.dt_s
-        memory = self._tactical.side_memory
-        if self._side is not None and memory is not None and not memory.pinned:
-            # One side per conflict for both layers: the tactical VO keeps the strategic
-            # plan's side (with a side of its own it turned 4 of the 5 failures of a
-            # 1 000-encounter campaign toward the intruder).
-            memory.pin(self._side)
         result = self._tactical.solve(tactical)
         return replace(result, solve_time_s=time.perf_counter() - started)
