@@ -110,7 +110,7 @@ def cone_conflicts(
     out = np.zeros((n_batch, trials), dtype=np.bool_)
     if n_batch == 0:
         return out
-    _, _, counts, needed_a, needed_b = _candidate_pairs(candidates, aligned)
+    counts, needed_a, needed_b = _needed_levels(candidates, aligned)
     n_rows = draw_row.max() + 1
     n_columns = level_column.max() + 1
     # Level centres of every cone pair, once.
@@ -249,7 +249,7 @@ def _aligned_trial(
 ) -> bool:  # pragma: no cover - compiled
     # Level by level, stopping at the first segment closer than D_s; scalars only
     # (small temporary arrays would be heap allocations in the loop). A segment's
-    # start level is always placed: _candidate_pairs marks it needed.
+    # start level is always placed: _needed_levels marks it needed.
     px = vertex_a[b, 0] - vertex_b[b, 0]
     py = vertex_a[b, 1] - vertex_b[b, 1]
     pz = vertex_a[b, 2] - vertex_b[b, 2]
@@ -282,15 +282,11 @@ def _aligned_trial(
 
 
 @numba.njit(cache=True, nogil=True)
-def _candidate_pairs(
+def _needed_levels(
     candidates: NDArray[np.bool_], aligned: bool
-) -> tuple[
-    NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]
-]:  # pragma: no cover - compiled
-    """Per cone pair: the candidate level pairs (i, j) as lists, their count, the levels needed."""
+) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:  # pragma: no cover - compiled
+    """Per cone pair: the number of candidate level pairs and the levels each cone needs."""
     n_batch, n_levels, _ = candidates.shape
-    pairs_i = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
-    pairs_j = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
     counts = np.zeros(n_batch, dtype=np.int64)
     needed_a = np.zeros((n_batch, n_levels), dtype=np.bool_)
     needed_b = np.zeros((n_batch, n_levels), dtype=np.bool_)
@@ -298,8 +294,6 @@ def _candidate_pairs(
         for i in range(n_levels):
             for j in range(n_levels):
                 if candidates[b, i, j]:
-                    pairs_i[b, counts[b]] = i
-                    pairs_j[b, counts[b]] = j
                     counts[b] += 1
                     needed_a[b, i] = True
                     needed_b[b, j] = True
@@ -309,4 +303,4 @@ def _candidate_pairs(
                 if needed_a[b, i]:
                     needed_a[b, i - 1] = True
                     needed_b[b, i - 1] = True
-    return pairs_i, pairs_j, counts, needed_a, needed_b
+    return counts, needed_a, needed_b
