@@ -85,15 +85,14 @@ def combine_tables(
                 f"({step_s:g} s); use data sampled at least as finely, or a model trained "
                 "at a coarser step"
             )
-    stepped = list(tables)
-    common = set.intersection(*(set(t.frame.columns) for t in stepped))
-    keep = [c for c in stepped[0].frame.columns if c in common]
-    if not all(set(VELOCITY_COLUMNS) <= set(t.frame.columns) for t in stepped):
+    common = set.intersection(*(set(t.frame.columns) for t in tables))
+    keep = [c for c in tables[0].frame.columns if c in common]
+    if not all(set(VELOCITY_COLUMNS) <= set(t.frame.columns) for t in tables):
         keep = [c for c in keep if c not in VELOCITY_COLUMNS]
-    if any(FLAG_COLUMN in t.frame.columns for t in stepped) and FLAG_COLUMN not in keep:
+    if any(FLAG_COLUMN in t.frame.columns for t in tables) and FLAG_COLUMN not in keep:
         keep.append(FLAG_COLUMN)
     frames = []
-    for table, name in zip(stepped, names, strict=True):
+    for table, name in zip(tables, names, strict=True):
         frame = table.frame
         if FLAG_COLUMN in keep and FLAG_COLUMN not in frame.columns:
             frame = frame.assign(**{FLAG_COLUMN: False})
@@ -113,5 +112,5 @@ def combine_tables(
         for original, name in zip(tables, names, strict=True)
     ]
     return TrajectoryTable.from_frame(
-        combined, None, {"dt_s": step_s, "sources": sources}, source="combined tables"
+        combined, None, {"sources": sources}, source="combined tables"
     )
