@@ -31,7 +31,7 @@ from muas.errors import MuasInputError
 _START_TIMEOUT_S = 120.0
 _OBJECT_STORE_BYTES = 100_000_000  # small: runs return one row each
 _HEALTH_CHECK = '{"health_check_period_ms": 500, "health_check_failure_threshold": 4}'
-"""A dead node is noticed in about 2 s, not Ray's default 15-30 s: the head is local."""
+"""Health checks every 0.5 s, a node dead after 4 missed (Ray: 3 s, 5): the head is local."""
 
 
 def _ray_command() -> str:
