@@ -17,6 +17,7 @@ from muas.prediction.ekf import (
 )
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.pipeline import ModelBundle
+from muas.prediction.priors import physical_predictor
 from muas.prediction.registry import PREDICTORS
 
 
@@ -30,9 +31,12 @@ def _turn(n_steps: int = 30, rate: float = 0.05, radius: float = 800.0) -> np.nd
     return np.column_stack([radius * np.sin(rate * t), radius * np.cos(rate * t), 500 + 1.5 * t])
 
 
-@pytest.fixture(params=PREDICTORS)
+@pytest.fixture(params=[*PREDICTORS, "cv:per-window", "ctr:per-window", "ekf:per-window"])
 def predictor(request: pytest.FixtureRequest, small_bundle: ModelBundle) -> Predictor:
-    return small_bundle.predictors[request.param]
+    name, _, spread = request.param.partition(":")
+    if spread:  # the in-loop priors with each forecast's own spread
+        return physical_predictor(name, "per-window")
+    return small_bundle.predictors[name]
 
 
 def test_conformance(predictor: Predictor, small_bundle: ModelBundle) -> None:

@@ -19,6 +19,7 @@ from muas.data import read_table, write_table
 from muas.data.io import atomic_directory, atomic_path, check_output_directory
 from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
+from muas.prediction.priors import check_spread_kind
 from muas.prediction.store import load_bundle
 from muas.reporting.figures import avoidance_figure, save_figure
 from muas.reporting.tables import table3_markdown
@@ -107,6 +108,14 @@ def default_scenario() -> Scenario:
     help=f"Inject one fault of this kind ({', '.join(FAULT_KINDS)}): start and duration "
     "drawn as in campaigns from the seed.",
 )
+@click.option(
+    "--spread",
+    default="averaged",
+    show_default=True,
+    help="Spread of an in-loop physical predictor: averaged (the prior RMSE(t) of "
+    "generated GA maneuvers) or per-window (each forecast's own, fitted on "
+    "encounter-model traffic).",
+)
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Run folder.")
 def simulate(
     scenario: Path | None,
@@ -118,6 +127,7 @@ def simulate(
     sensor: str,
     faults: bool,
     fault_kind: str | None,
+    spread: str,
     out: Path,
 ) -> None:
     """Fly one encounter closed-loop and draw the avoidance (like the paper's Figure 12).
@@ -139,8 +149,8 @@ def simulate(
     if not (math.isfinite(sigma) and 0 <= sigma <= 100):
         raise MuasInputError(f"--noise must be in [0, 100] m, got {sigma}")
     run_seed = chosen.seed if seed is None else seed
-    predictor = in_loop_predictor(parsed, model_dir)
-    settings = SimulationSettings()
+    settings = SimulationSettings(prior_spread=check_spread_kind(spread.strip()))
+    predictor = in_loop_predictor(parsed, model_dir, settings.prior_spread)
     record = simulate_run(
         chosen.encounter,
         parsed,
@@ -366,6 +376,14 @@ def write_campaign_outputs(
     help="Draw at most one fault per run (track lost, outliers, frozen or NaN reports, a "
     "failing solver or predictor) and write daa_faults.csv.",
 )
+@click.option(
+    "--spread",
+    default="averaged",
+    show_default=True,
+    help="Spread of an in-loop physical predictor: averaged (the prior RMSE(t) of "
+    "generated GA maneuvers) or per-window (each forecast's own, fitted on "
+    "encounter-model traffic).",
+)
 @click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def campaign(
     encounters: int,
@@ -387,6 +405,7 @@ def campaign(
     training_data: Path | None,
     sensor: str,
     faults: bool,
+    spread: str,
     fresh: bool,
 ) -> None:
     """Run many randomised encounters per (noise, method) cell: Table 3 and the DAA table.
@@ -435,7 +454,9 @@ def campaign(
         method_list = ("none", *method_list)
         notes.append("`none` was added to the methods: risk ratios are over its runs")
         click.echo("added none to the methods: risk ratios need its runs")
-    simulation = with_tdc(SimulationSettings(), trials=trials)
+    simulation = with_tdc(
+        SimulationSettings(prior_spread=check_spread_kind(spread.strip())), trials=trials
+    )
     settings = CampaignSettings(
         encounters=encounters,
         noise_levels=_floats(noise, "--noise"),

@@ -10,12 +10,24 @@ data (``muas train``) gives calibrated ones.
 
 from __future__ import annotations
 
+import json
+from functools import cache
+from importlib import resources
+from typing import Literal, get_args
+
 import numpy as np
 
 from muas.errors import MuasInputError
+from muas.prediction.base import Predictor
 from muas.prediction.calibration import Calibrated
 from muas.prediction.ekf import KalmanPredictor
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.spread import SpreadModel, WithSpread
+
+SpreadKind = Literal["averaged", "per-window"]
+"""How a predictor's forecast spread is made: one RMSE(t) averaged over validation
+windows, or each window's own (:mod:`muas.prediction.spread`)."""
+SPREAD_KINDS: tuple[str, ...] = get_args(SpreadKind)
 
 PRIOR_RMSE_M: dict[str, tuple[float, ...]] = {
     "cv": (
@@ -88,9 +100,34 @@ PRIOR_RMSE_M: dict[str, tuple[float, ...]] = {
 """Per-axis validation RMSE at steps 1..H of the default window, metres."""
 
 
-def physical_predictor(name: str) -> Calibrated:
-    """``cv``, ``ctr`` or ``ekf`` on the default window, with its prior RMSE(t)."""
+@cache
+def prior_spread(name: str) -> SpreadModel:
+    """The per-window spread prior of ``cv``, ``ctr`` or ``ekf`` (``prior_spread.json``,
+    fitted by scripts/fit_prior_spread.py on traffic sampled from the three shipped
+    MIT LL encounter models; read once per process)."""
+    document = json.loads(
+        resources.files("muas.prediction").joinpath("prior_spread.json").read_text()
+    )
+    return SpreadModel.from_dict(document["spread"][name])
+
+
+def check_spread_kind(kind: str) -> SpreadKind:
+    """``kind`` if it names a :data:`SpreadKind`, else a :class:`MuasInputError`."""
+    if kind not in SPREAD_KINDS:
+        raise MuasInputError(f"unknown spread {kind!r} (choose from {', '.join(SPREAD_KINDS)})")
+    return kind  # type: ignore[return-value]
+
+
+def physical_predictor(name: str, spread: SpreadKind = "averaged") -> Predictor:
+    """``cv``, ``ctr`` or ``ekf`` on the default window, with its prior spread.
+
+    ``averaged``: the prior RMSE(t) above (generated maneuvering GA traffic);
+    ``per-window``: each forecast's own spread from :func:`prior_spread`.
+    """
     makers = {"cv": ConstantVelocity, "ctr": ConstantTurnRate, "ekf": KalmanPredictor}
     if name not in makers:
         raise MuasInputError(f"unknown physical predictor {name!r} ({', '.join(makers)})")
-    return Calibrated(makers[name](), np.asarray(PRIOR_RMSE_M[name]))
+    averaged = Calibrated(makers[name](), np.asarray(PRIOR_RMSE_M[name]))
+    if check_spread_kind(spread) == "averaged":
+        return averaged
+    return WithSpread(averaged, prior_spread(name))

@@ -127,6 +127,8 @@ class CampaignSettings:
         for key in ("intruder_sigma_m", "innovation_gate"):
             if monitor.get(key) is None:
                 monitor.pop(key, None)
+        if data["simulation"].get("prior_spread") == "averaged":
+            data["simulation"].pop("prior_spread")
         if isinstance(self.sensor, WhiteSensor) and monitor.get("sensor_error_in_risk"):
             monitor.pop("sensor_error_in_risk")  # no effect with the white sensor
         result: dict[str, Any] = json.loads(json.dumps(data, default=str))
@@ -180,7 +182,7 @@ def run_task(task: Task) -> dict[str, Any]:
     """Fly one task; any exception becomes a failed row, never a crash."""
     row = _task_row(task)
     try:
-        predictor = in_loop_predictor(task.method, task.model_dir)
+        predictor = in_loop_predictor(task.method, task.model_dir, task.settings.prior_spread)
         record = simulate(
             task.encounter,
             task.method,

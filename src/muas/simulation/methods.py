@@ -20,7 +20,7 @@ from pathlib import Path
 
 from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
-from muas.prediction.priors import physical_predictor
+from muas.prediction.priors import SpreadKind, physical_predictor
 from muas.prediction.registry import (
     available_predictors,
     check_predictor_name,
@@ -102,8 +102,11 @@ def _learned(model_dir: str) -> dict[str, Predictor]:
     return load_bundle(model_dir).predictors
 
 
-def in_loop_predictor(method: Method, model_dir: str | Path | None) -> Predictor:
-    """The resolved method's predictor, built (physical) or loaded once per process (learned)."""
+def in_loop_predictor(
+    method: Method, model_dir: str | Path | None, spread: SpreadKind = "averaged"
+) -> Predictor:
+    """The resolved method's predictor, built (physical, with the ``spread`` prior) or
+    loaded once per process (learned)."""
     name = method.predictor or resolve_method(method, model_dir).predictor
     assert name is not None  # resolve_method always names one
     if is_learned(name):
@@ -113,4 +116,4 @@ def in_loop_predictor(method: Method, model_dir: str | Path | None) -> Predictor
         if name not in predictors:
             raise MuasInputError(f"{model_dir} has no {name!r} model")
         return predictors[name]
-    return physical_predictor(name)
+    return physical_predictor(name, spread)

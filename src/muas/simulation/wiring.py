@@ -21,6 +21,7 @@ from muas.control import (
     make_controller,
 )
 from muas.prediction.base import Predictor
+from muas.prediction.priors import SpreadKind
 from muas.risk.tdc import Joint, Rule
 from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
 from muas.safety.alerting import AlertFilterSettings, AlertRule, make_alert_rule
@@ -53,6 +54,10 @@ class SimulationSettings:
     risk_mpc_alert: AlertFilterSettings = field(default_factory=AlertFilterSettings)
     """``risk-mpc``'s alert filter (persistence 2 of 3, hysteresis 0.1 / 0.05, clear
     after 3 s); the paper's methods keep the plain threshold."""
+    prior_spread: SpreadKind = "averaged"
+    """Spread of an in-loop physical predictor (no model directory): its prior RMSE(t)
+    averaged over generated GA maneuvers, or each forecast's own spread fitted on
+    encounter-model traffic (``per-window``, :mod:`muas.prediction.spread`)."""
 
 
 def build_monitor(

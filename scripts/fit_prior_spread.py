@@ -1,0 +1,75 @@
+"""Refit the per-window spread priors of the physical predictors (``prior_spread.json``).
+
+    .venv/bin/python scripts/fit_prior_spread.py [--tracks 600] [--seed 20261217]
+
+The in-loop ``cv``, ``ctr`` and ``ekf`` without a model directory need a spread for
+each forecast (``muas.prediction.priors``). This fits a
+:class:`muas.prediction.spread.SpreadModel` to each predictor's errors on traffic
+sampled from the three shipped MIT Lincoln Laboratory encounter models (models of
+real OpenSky traffic: fixed-wing with and without code 1200, rotorcraft; every
+altitude layer as the model draws it), ``--tracks`` 300 s tracks per model at the
+default window (L = 10, H = 20 at 1 s), every window (stride 1), clean histories
+(the tracker's noise is the residual feature's). The seed is not one a campaign
+uses for its intruders. Writes src/muas/prediction/prior_spread.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from muas import __version__
+from muas.data import TrajectoryTable
+from muas.data.encounter_model import load_encounter_model, sample_tracks, tracks_frame
+from muas.data.windows import DEFAULT_WINDOW, make_windows
+from muas.prediction.ekf import KalmanPredictor
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.spread import fit_spread
+
+MODELS = ("fwse-1200exclude", "fwse-1200only", "rotorcraft")
+OUT = Path(__file__).resolve().parents[1] / "src/muas/prediction/prior_spread.json"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tracks", type=int, default=600)
+    parser.add_argument("--seed", type=int, default=20261217)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    frames = []
+    for name in MODELS:
+        model = load_encounter_model(name)
+        tracks = sample_tracks(model, args.tracks, 300.0, rng, dt_s=1.0)
+        frames.append(tracks_frame(tracks, model.name))
+    table = TrajectoryTable.from_frame(pd.concat(frames, ignore_index=True), source="prior")
+    window = DEFAULT_WINDOW
+    windows = make_windows(table, window.history, window.horizon, window.step_s)
+    spreads = {}
+    for predictor in (ConstantVelocity(), ConstantTurnRate(), KalmanPredictor()):
+        predicted = predictor.forecast(windows.history).mean
+        spreads[predictor.name] = fit_spread(windows.history, windows.future, predicted).to_dict()
+        print(predictor.name, "fitted on", len(windows), "windows")
+    document = {
+        "about": (
+            "Per-window spread priors of the physical predictors (muas.prediction.spread), "
+            "fitted by scripts/fit_prior_spread.py"
+        ),
+        "muas_version": __version__,
+        "models": list(MODELS),
+        "tracks_per_model": args.tracks,
+        "duration_s": 300.0,
+        "seed": args.seed,
+        "windows": len(windows),
+        "window": {"history": window.history, "horizon": window.horizon, "step_s": window.step_s},
+        "spread": spreads,
+    }
+    OUT.write_text(json.dumps(document, indent=1) + "\n")
+    print("wrote", OUT)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,256 @@
+"""Per-forecast uncertainty: a spread for each window, not one RMSE(t) for all.
+
+One averaged RMSE(t) is too wide for an aircraft that has flown straight and
+level for the whole history and too narrow for one that is turning hard (the
+time-aligned TDC probabilities are under-confident below 0.4 and over-confident
+above 0.7 with it, docs/risk.md). A :class:`SpreadModel` predicts each window's
+per-axis error variance at every step from what the history shows:
+
+    var_i(t) = Σ_k β_k(t) φ_k(history_i),   β_k(t) ≥ 0
+
+with the features φ of :data:`SPREAD_FEATURES` (a constant, the squared
+horizontal speed, horizontal acceleration, vertical speed and the fit residual
+of the history) and β fitted per step by non-negative least squares on the
+validation windows' squared errors, so the variance is positive by construction
+and its mean over the validation windows matches their mean squared error. The
+model is predictor-agnostic (it is fitted on any predictor's own errors) and
+costs one small matrix product per forecast. A last per-step factor can set the
+nominal 95 % interval to hold 95 % of the validation errors (``target =
+"coverage"``), since the errors are heavier-tailed than a Gaussian even after
+conditioning.
+
+This is a post-hoc heteroscedastic model (regression of the squared residuals
+on features of the input), chosen over a Gaussian-NLL head of the networks
+because it serves the physical predictors that fly in the loop without a model
+directory as well as the networks, and needs no retraining.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from muas.prediction.base import Forecast, Predictor, check_history
+from muas.types import FloatArray
+
+SPREAD_FEATURES = ("bias", "speed", "acceleration", "climb", "residual")
+"""Feature names, in order: 1; horizontal speed²; horizontal acceleration²;
+vertical speed²; mean squared residual of a quadratic fit (noise and erratic
+motion). Speeds per predictor step (m/step), accelerations per step²."""
+
+SpreadTarget = Literal["rms", "coverage"]
+
+_Z95 = 1.959963984540054
+
+
+def spread_features(history: FloatArray) -> FloatArray:
+    """Features of :data:`SPREAD_FEATURES` for each window, shape (n, 5).
+
+    Args:
+        history: (n, L, 3) positions, metres, one row per predictor step (L ≥ 3).
+    """
+    windows = np.asarray(history, dtype=float)
+    if windows.ndim == 2:
+        windows = windows[None]
+    length = windows.shape[1]
+    steps = np.arange(length, dtype=float) - (length - 1)  # last sample at 0
+    # Least-squares quadratic per axis: position = c0 + c1·t + c2·t², at the last sample.
+    design = np.column_stack([np.ones(length), steps, steps**2])
+    coefficients = np.einsum("kl,nld->nkd", np.linalg.pinv(design), windows)  # (n, 3, 3)
+    velocity = coefficients[:, 1]  # m/step at the last sample
+    acceleration = 2.0 * coefficients[:, 2]  # m/step²
+    fitted = np.einsum("lk,nkd->nld", design, coefficients)
+    residual = np.mean((windows - fitted) ** 2, axis=(1, 2))
+    return np.column_stack(
+        [
+            np.ones(len(windows)),
+            np.sum(velocity[:, :2] ** 2, axis=1),
+            np.sum(acceleration[:, :2] ** 2, axis=1),
+            velocity[:, 2] ** 2,
+            residual,
+        ]
+    )
+
+
+_FLOORS = np.array([0.25, 0.01, 0.01, 1.0])
+"""Added to the speed², acceleration², climb² and residual features before the
+logarithm (0.5 m/step, 0.1 m/step², 0.1 m/step, 1 m): a hovering or parked
+aircraft still has a finite log-feature."""
+
+
+def log_features(history: FloatArray) -> FloatArray:
+    """Regressors of the log-variance: 1 and the logarithm of each feature, (n, 5)."""
+    features = spread_features(history)
+    return np.column_stack([features[:, 0], np.log(features[:, 1:] + _FLOORS)])
+
+
+@dataclass(frozen=True)
+class SpreadModel:
+    """Per-window, per-step error spread from features of the history.
+
+    log var_i(t) = θ(t) · [1, log(φ_k(history_i) + floor_k)]: a power law in each
+    feature, so the variance is positive and scales as the data say (CV's error
+    grows with the acceleration, everyone's with the speed)."""
+
+    coefficients: FloatArray
+    """Shape (H, K): θ(t) per step and regressor (:func:`log_features`)."""
+    scale: FloatArray
+    """Shape (H,): a last per-step factor on the spread (1 for ``target = "rms"``)."""
+    target: SpreadTarget = "rms"
+    """What the fit matches on validation: the Gaussian likelihood alone (``rms``), or
+    also the 95 % interval's coverage (``coverage``)."""
+
+    @property
+    def horizon(self) -> int:
+        return int(self.coefficients.shape[0])
+
+    def spread(self, history: FloatArray) -> FloatArray:
+        """Per-axis spread (standard deviation) of each window's forecast, (n, H), metres."""
+        log_variance = log_features(history) @ self.coefficients.T  # (n, H)
+        result: FloatArray = np.exp(0.5 * log_variance) * self.scale[None, :]
+        return result
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "features": list(SPREAD_FEATURES),
+            "form": "log-linear",
+            "coefficients": self.coefficients.tolist(),
+            "scale": self.scale.tolist(),
+            "target": self.target,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SpreadModel:
+        """Read :meth:`to_dict`'s output.
+
+        Raises:
+            ValueError: other features or form than this version's, or inconsistent shapes.
+        """
+        if list(data.get("features", [])) != list(SPREAD_FEATURES) or data.get("form") != (
+            "log-linear"
+        ):
+            raise ValueError(
+                f"spread model {data.get('form')!r} with features {data.get('features')} is "
+                f"not this version's log-linear {list(SPREAD_FEATURES)}"
+            )
+        coefficients = np.asarray(data["coefficients"], dtype=float)
+        scale = np.asarray(data["scale"], dtype=float)
+        if coefficients.ndim != 2 or coefficients.shape[1] != len(SPREAD_FEATURES):
+            raise ValueError(f"spread coefficients have shape {coefficients.shape}")
+        if scale.shape != (coefficients.shape[0],):
+            raise ValueError(f"spread scale has shape {scale.shape}, not ({len(coefficients)},)")
+        target = data.get("target", "rms")
+        if target not in ("rms", "coverage"):
+            raise ValueError(f"unknown spread target {target!r}")
+        return cls(coefficients, scale, target)
+
+
+def _fit_log_linear(
+    regressors: FloatArray, squared: FloatArray, iterations: int = 50
+) -> FloatArray:
+    """θ (H, K) maximising the Gaussian likelihood of per-axis errors with log var = X θ.
+
+    The negative log-likelihood Σ_i x_i·θ + s_i exp(−x_i·θ) (s_i the window's mean
+    squared per-axis error) is convex in θ: damped Newton, all steps at once.
+    """
+    n, k = regressors.shape
+    horizon = squared.shape[1]
+    theta = np.zeros((horizon, k))
+    theta[:, 0] = np.log(np.maximum(squared.mean(axis=0), 1e-12))
+    ridge = 1e-6 * n * np.eye(k)
+
+    def loss(t: FloatArray) -> FloatArray:
+        eta = regressors @ t.T  # (n, H)
+        result: FloatArray = np.sum(eta + squared * np.exp(-np.minimum(eta, 700)), axis=0)
+        return result
+
+    current = loss(theta)
+    for _ in range(iterations):
+        eta = regressors @ theta.T
+        weight = squared * np.exp(-np.clip(eta, -700, 700))  # (n, H)
+        gradient = (regressors.T @ (1.0 - weight)).T  # (H, K)
+        hessian = np.einsum("ni,nj,nh->hij", regressors, regressors, weight) + ridge
+        step = np.linalg.solve(hessian, gradient[..., None])[..., 0]
+        length = np.ones(horizon)
+        for _ in range(30):  # backtracking per step of the horizon
+            trial = theta - length[:, None] * step
+            new = loss(trial)
+            worse = new > current + 1e-12 * np.abs(current)
+            if not worse.any():
+                break
+            length = np.where(worse, 0.5 * length, length)
+        theta, current = trial, np.minimum(new, current)
+        if np.max(np.abs(length[:, None] * step)) < 1e-8:
+            break
+    return theta
+
+
+def fit_spread(
+    history: FloatArray,
+    future: FloatArray,
+    predicted: FloatArray,
+    target: SpreadTarget = "coverage",
+) -> SpreadModel:
+    """Fit a :class:`SpreadModel` to a predictor's errors on validation windows.
+
+    Args:
+        history: (n, L, 3) the windows' histories, metres.
+        future: (n, H, 3) what happened.
+        predicted: (n, H, 3) the predictor's forecasts of ``future``.
+        target: ``rms`` maximises the Gaussian likelihood; ``coverage`` then rescales
+            each step so that ±1.96 spread holds 95 % of the per-axis errors.
+
+    Raises:
+        ValueError: fewer windows than 10 per regressor, or mismatched shapes.
+    """
+    regressors = log_features(history)
+    error = np.asarray(predicted, dtype=float) - np.asarray(future, dtype=float)
+    if error.ndim != 3 or error.shape[0] != regressors.shape[0]:
+        raise ValueError(f"errors of shape {error.shape} do not match {len(regressors)} histories")
+    needed = 10 * regressors.shape[1]
+    if len(regressors) < needed:
+        raise ValueError(
+            f"{len(regressors)} validation windows are too few to fit a spread model "
+            f"(at least {needed})"
+        )
+    squared = np.mean(error**2, axis=2)  # (n, H): per-axis mean squared error
+    horizon = squared.shape[1]
+    model = SpreadModel(_fit_log_linear(regressors, squared), np.ones(horizon), "rms")
+    if target == "rms":
+        return model
+    spread = model.spread(history)
+    standardised = np.abs(error) / np.maximum(spread, 1e-9)[..., None]  # (n, H, 3)
+    quantile = np.quantile(standardised.transpose(1, 0, 2).reshape(horizon, -1), 0.95, axis=1)
+    return SpreadModel(model.coefficients, quantile / _Z95, "coverage")
+
+
+@dataclass(frozen=True)
+class WithSpread:
+    """``inner``'s forecasts with the per-window spread of ``model`` as their ``rmse``."""
+
+    inner: Predictor
+    model: SpreadModel
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    @property
+    def history(self) -> int:
+        return self.inner.history
+
+    @property
+    def horizon(self) -> int:
+        return self.inner.horizon
+
+    @property
+    def step_s(self) -> float:
+        return self.inner.step_s
+
+    def forecast(self, history: FloatArray) -> Forecast:
+        windows = check_history(history, self.inner.history, self.inner.name)
+        raw = self.inner.forecast(windows)
+        rmse = self.model.spread(windows)[:, : raw.rmse.shape[1]]
+        return Forecast(mean=raw.mean, rmse=rmse, covariance=raw.covariance)

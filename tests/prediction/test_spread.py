@@ -1,0 +1,90 @@
+"""Per-window spread: fitted on one set, right on another; the priors; bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from muas.errors import MuasInputError
+from muas.prediction.kinematic import ConstantVelocity
+from muas.prediction.priors import PRIOR_RMSE_M, physical_predictor
+from muas.prediction.spread import SPREAD_FEATURES, SpreadModel, WithSpread, fit_spread
+
+Z95 = 1.959963984540054
+
+
+def _world(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Straight histories at 5–80 m/step whose futures deviate from the CV forecast by
+    Gaussian errors with a standard deviation proportional to speed × step."""
+    speed = rng.uniform(5, 80, n)
+    heading = rng.uniform(0, 2 * np.pi, n)
+    t = np.arange(-9, 21, dtype=float)
+    direction = np.stack([np.sin(heading), np.cos(heading), np.zeros(n)], axis=-1)
+    paths = speed[:, None, None] * t[None, :, None] * direction[:, None, :]
+    sigma = 0.02 * speed[:, None] * np.arange(1, 21)[None, :]  # (n, H)
+    future = paths[:, 10:] + rng.normal(size=(n, 20, 3)) * sigma[..., None]
+    return paths[:, :10], future, sigma
+
+
+def test_spread_fitted_on_validation_holds_on_test_and_follows_each_window() -> None:
+    rng = np.random.default_rng(0)
+    val_history, val_future, _ = _world(4000, rng)
+    test_history, test_future, test_sigma = _world(4000, rng)
+    cv = ConstantVelocity()
+    model = fit_spread(val_history, val_future, cv.forecast(val_history).mean)
+    forecast = WithSpread(cv, model).forecast(test_history)
+    error = np.abs(forecast.mean - test_future)
+    coverage = float((error <= Z95 * forecast.rmse[..., None]).mean())
+    assert 0.94 <= coverage <= 0.96
+    # Each window's own spread, not an average: within 10 % of the truth on the median,
+    # where one averaged RMSE(t) is off by a factor 2 for the slowest and fastest.
+    ratio = forecast.rmse / test_sigma
+    assert abs(float(np.median(ratio)) - 1.0) < 0.1
+    speed = np.linalg.norm(test_history[:, -1] - test_history[:, -2], axis=1)
+    slow, fast = np.argmin(speed), np.argmax(speed)
+    assert forecast.rmse[fast, -1] > 0.5 * speed[fast] / speed[slow] * forecast.rmse[slow, -1]
+
+
+def test_spread_is_positive_for_a_parked_aircraft_and_round_trips() -> None:
+    rng = np.random.default_rng(1)
+    history, future, _ = _world(500, rng)
+    model = fit_spread(history, future, ConstantVelocity().forecast(history).mean, target="rms")
+    parked = np.zeros((1, 10, 3))
+    spread = model.spread(parked)
+    assert spread.shape == (1, 20)
+    assert np.all(np.isfinite(spread)) and np.all(spread > 0)
+    again = SpreadModel.from_dict(model.to_dict())
+    np.testing.assert_array_equal(again.spread(history), model.spread(history))
+    assert again.target == "rms"
+
+
+def test_spread_refuses_bad_input() -> None:
+    rng = np.random.default_rng(2)
+    history, future, _ = _world(20, rng)
+    with pytest.raises(ValueError, match="20 validation windows are too few"):
+        fit_spread(history, future, future)
+    with pytest.raises(ValueError, match="do not match"):
+        fit_spread(history, future[:5], future[:5])
+    stored = SpreadModel(np.zeros((20, len(SPREAD_FEATURES))), np.ones(20)).to_dict()
+    with pytest.raises(ValueError, match="not this version's"):
+        SpreadModel.from_dict({**stored, "features": ["bias", "speed"]})
+    with pytest.raises(ValueError, match="scale has shape"):
+        SpreadModel.from_dict({**stored, "scale": [1.0]})
+
+
+def test_per_window_prior_is_narrow_on_straight_flight_and_wide_in_a_turn() -> None:
+    t = np.arange(10, dtype=float)
+    straight = np.column_stack([50 * t, 0 * t, 300 + 0 * t])
+    rate = np.radians(6.0)  # a 6 °/s turn at 50 m/s
+    turn = np.column_stack(
+        [50 / rate * np.sin(rate * t), 50 / rate * (1 - np.cos(rate * t)), 300 + 0 * t]
+    )
+    per_window = physical_predictor("ctr", "per-window")
+    spread = per_window.forecast(np.stack([straight, turn])).rmse
+    assert spread[0, -1] < spread[1, -1]
+    # Straight and level, the prior averaged over maneuvering GA traffic is far too wide.
+    assert spread[0, -1] < 0.5 * PRIOR_RMSE_M["ctr"][-1]
+    averaged = physical_predictor("ctr").forecast(straight[None]).rmse
+    np.testing.assert_allclose(averaged[0], PRIOR_RMSE_M["ctr"])
+    with pytest.raises(MuasInputError, match="unknown spread 'wide'"):
+        physical_predictor("ctr", "wide")  # type: ignore[arg-type]
