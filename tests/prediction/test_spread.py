@@ -52,7 +52,8 @@ def test_spread_is_positive_for_a_parked_aircraft_and_round_trips() -> None:
     parked = np.zeros((1, 10, 3))
     spread = model.spread(parked)
     assert spread.shape == (1, 20)
-    assert np.all(np.isfinite(spread)) and np.all(spread > 0)
+    assert np.all(np.isfinite(spread))
+    assert np.all(spread > 0)
     again = SpreadModel.from_dict(model.to_dict())
     np.testing.assert_array_equal(again.spread(history), model.spread(history))
     assert again.target == "rms"

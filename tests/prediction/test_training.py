@@ -10,6 +10,7 @@ import pytest
 
 from muas.data.table import TrajectoryTable
 from muas.data.windows import make_windows
+from muas.errors import MuasInputError
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import ModelBundle
 from muas.prediction.representation import TrackAligned, rotate
@@ -82,6 +83,30 @@ def test_save_and_load_give_identical_forecasts(
         np.testing.assert_allclose(after.rmse, before.rmse, rtol=1e-6, err_msg=name)
     assert loaded.split == small_bundle.split
     assert loaded.train_settings == small_bundle.train_settings
+    # Every predictor's per-window spread (fitted on validation) is stored and reloaded.
+    assert sorted(loaded.spreads) == sorted(small_bundle.predictors)
+    for name in small_bundle.predictors:
+        before = small_bundle.predictor(name, "per-window").forecast(history)
+        after = loaded.predictor(name, "per-window").forecast(history)
+        np.testing.assert_allclose(after.rmse, before.rmse, rtol=1e-9, err_msg=name)
+        np.testing.assert_array_equal(after.mean, loaded.predictors[name].forecast(history).mean)
+
+
+def test_a_model_directory_without_spreads_loads_averaged_only(
+    saved_bundle: Path, tmp_path: Path
+) -> None:
+    copy = tmp_path / "old"
+    copy.mkdir()
+    for item in saved_bundle.iterdir():
+        (copy / item.name).write_bytes(item.read_bytes())
+    config = json.loads((copy / "config.json").read_text())
+    del config["spread"]
+    (copy / "config.json").write_text(json.dumps(config))
+    loaded = load_bundle(copy)
+    assert loaded.spreads == {}
+    assert loaded.predictor("ctr") is loaded.predictors["ctr"]
+    with pytest.raises(MuasInputError, match="'ctr' model has no per-window spread"):
+        loaded.predictor("ctr", "per-window")
 
 
 def test_bad_model_directories(tmp_path: Path, saved_bundle: Path) -> None:

@@ -8,6 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import click
+import pandas as pd
 
 from muas.cli.progress import progress_bar
 from muas.data import read_table
@@ -25,6 +26,7 @@ from muas.prediction.fusion import EkfLstmPredictor
 from muas.prediction.pipeline import PRESETS, TrainingPlan, train_models, train_settings
 from muas.prediction.registry import NETWORKS
 from muas.prediction.representation import REPRESENTATIONS
+from muas.prediction.spread import WithSpread
 from muas.prediction.store import load_bundle, save_bundle
 from muas.prediction.training import EpochCallback
 from muas.reporting.figures import prediction_figures
@@ -145,7 +147,9 @@ def evaluate(
     Uses the model's test split when DATA is its training set, else every
     trajectory of DATA the model never saw. Writes table2.csv
     (maneuver, metric, model, value), table2.md (with the paper's figures),
-    coverage.csv (share of errors inside ±1.96 RMSE(t)) and
+    coverage.csv (share of per-axis errors inside the nominal 68 % and 95 %
+    intervals, and the Gaussian NLL, with the averaged RMSE(t) and with each
+    forecast's own spread where the directory has one) and
     figures/prediction_<class>.png.
 
     \b
@@ -172,7 +176,16 @@ def evaluate(
     forecasts = {k: v[:, :steps] for k, v in forecast_all(predictors, history).items()}
     truncated = replace(windows, future=windows.future[:, :steps])
     results = table2(forecasts, truncated)
-    coverage = interval_coverage(predictors, history, windows.future)
+    per_window = {name: bundle.predictor(name, "per-window") for name in bundle.spreads}
+    if noise_m > 0 and "ekf-lstm" in per_window:
+        per_window["ekf-lstm"] = WithSpread(predictors["ekf-lstm"], bundle.spreads["ekf-lstm"])
+    coverage = pd.concat(
+        [
+            interval_coverage(predictors, history, windows.future),
+            interval_coverage(per_window, history, windows.future, spread="per-window"),
+        ],
+        ignore_index=True,
+    )
     with atomic_directory(out, "table2.csv") as tmp:
         results[["maneuver", "metric", "model", "value"]].to_csv(tmp / "table2.csv", index=False)
         (tmp / "table2.md").write_text(table2_markdown(results))

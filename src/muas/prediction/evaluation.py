@@ -73,20 +73,45 @@ def table2(forecasts: Mapping[str, FloatArray], windows: Windows) -> pd.DataFram
     return pd.DataFrame(rows, columns=["maneuver", "metric", "model", "value", "n"])
 
 
-def interval_coverage(
-    predictors: Mapping[str, Predictor], history: FloatArray, future: FloatArray, z: float = 1.96
-) -> pd.DataFrame:
-    """Share of per-axis errors inside ±z·rmse(t).
+Z68 = 0.9944578832097535
+"""Half-width of the central 68 % interval of a unit Gaussian."""
+Z95 = 1.959963984540054
+"""Half-width of the central 95 % interval of a unit Gaussian."""
 
-    0.95 for calibrated Gaussian errors at z = 1.96.
+
+def interval_coverage(
+    predictors: Mapping[str, Predictor],
+    history: FloatArray,
+    future: FloatArray,
+    spread: str = "averaged",
+) -> pd.DataFrame:
+    """Share of per-axis errors inside the nominal 68 % and 95 % intervals ±z·rmse(t).
+
+    0.68 and 0.95 for calibrated Gaussian errors. ``nll`` is the mean Gaussian negative
+    log-likelihood of the per-axis errors (lower is better: it rewards a spread that is
+    right for each window, not only on average). ``spread`` labels the rows.
     """
     rows = []
     for name, predictor in predictors.items():
         forecast = predictor.forecast(history)
         error = np.abs(forecast.mean - future)
-        inside = error <= z * forecast.rmse[..., None]
-        rows.append((name, float(inside.mean()), float(inside[:, -1].mean())))
-    return pd.DataFrame(rows, columns=["model", "coverage", "coverage_last_step"])
+        sigma = np.maximum(forecast.rmse, 1e-9)[..., None]
+        z = error / sigma
+        nll = 0.5 * np.log(2 * np.pi) + np.log(sigma) + 0.5 * z**2
+        rows.append(
+            (
+                name,
+                spread,
+                float((z <= Z68).mean()),
+                float((z <= Z95).mean()),
+                float((z[:, -1] <= Z95).mean()),
+                float(nll.mean()),
+            )
+        )
+    return pd.DataFrame(
+        rows,
+        columns=["model", "spread", "coverage_68", "coverage", "coverage_last_step", "nll"],
+    )
 
 
 def evaluation_windows(

@@ -27,8 +27,10 @@ from muas.prediction.ekf import KalmanPredictor
 from muas.prediction.fusion import FusionChoice, fit_fusion
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, OutputMode
+from muas.prediction.priors import SpreadKind, check_spread_kind
 from muas.prediction.registry import NETWORKS
 from muas.prediction.representation import REPRESENTATIONS, RepresentationName
+from muas.prediction.spread import SpreadModel, WithSpread, fit_spread
 from muas.prediction.training import EpochCallback, TrainLog, TrainSettings, train_network
 
 log = logging.getLogger("muas")
@@ -113,6 +115,41 @@ class ModelBundle:
     fusion: FusionChoice | None = None
     """How the EKF–LSTM chose Q on validation (``None``: not fitted in this session)."""
     data: dict[str, Any] = field(default_factory=dict)
+    spreads: dict[str, SpreadModel] = field(default_factory=dict)
+    """Per-window spread of each predictor fitted on the validation split
+    (:mod:`muas.prediction.spread`); absent where validation was too small."""
+
+    def predictor(self, name: str, spread: SpreadKind = "averaged") -> Predictor:
+        """The predictor ``name`` with its averaged RMSE(t), or each forecast's own spread.
+
+        Raises:
+            MuasInputError: no such predictor, or no per-window spread for it.
+        """
+        if name not in self.predictors:
+            raise MuasInputError(f"no {name!r} model (there are {', '.join(self.predictors)})")
+        if check_spread_kind(spread) == "averaged":
+            return self.predictors[name]
+        if name not in self.spreads:
+            raise MuasInputError(
+                f"the {name!r} model has no per-window spread (its validation split was too "
+                "small, or the directory predates it): retrain with 'muas train', or use "
+                "--spread averaged"
+            )
+        return WithSpread(self.predictors[name], self.spreads[name])
+
+
+def fit_spreads(predictors: dict[str, Predictor], val: Windows) -> dict[str, SpreadModel]:
+    """Each predictor's per-window spread fitted on the validation windows (those with
+    too few windows to fit are left out, and logged)."""
+    spreads: dict[str, SpreadModel] = {}
+    for name, predictor in predictors.items():
+        try:
+            spreads[name] = fit_spread(
+                val.history, val.future, predictor.forecast(val.history).mean
+            )
+        except ValueError as error:
+            log.info("%s: no per-window spread: %s", name, error)
+    return spreads
 
 
 def train_settings(plan: TrainingPlan, architecture: str) -> TrainSettings:
@@ -226,4 +263,5 @@ def train_models(
         predictors["ekf-lstm"] = fused
         bundle.fusion = choice
         log.info("ekf-lstm: %s", choice.reason)
+    bundle.spreads.update(fit_spreads(predictors, val))
     return bundle

@@ -37,6 +37,7 @@ from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import ModelBundle
 from muas.prediction.representation import representation_from_dict
+from muas.prediction.spread import SpreadModel
 from muas.prediction.training import TrainLog, TrainSettings
 
 FORMAT_VERSION = 1
@@ -82,6 +83,7 @@ def save_bundle(bundle: ModelBundle, directory: str | Path) -> Path:
         "calibration": {name: _rmse(p) for name, p in bundle.predictors.items()},
         "logs": {name: log.to_dict() for name, log in bundle.logs.items()},
         "data": bundle.data,
+        "spread": {name: model.to_dict() for name, model in bundle.spreads.items()},
     }
     fused = bundle.predictors.get("ekf-lstm")
     if isinstance(fused, EkfLstmPredictor):
@@ -184,6 +186,15 @@ def load_bundle(directory: str | Path) -> ModelBundle:
             network_only=bool(fusion.get("network_only", False)),
         )
     logs = {name: TrainLog(**entry) for name, entry in config.get("logs", {}).items()}
+    try:
+        # Directories written before per-window spreads have none (averaged RMSE(t) only).
+        spreads = {
+            name: SpreadModel.from_dict(entry)
+            for name, entry in config.get("spread", {}).items()
+            if name in predictors
+        }
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ModelDirError(f"{directory}: unreadable per-window spread: {exc}") from exc
     return ModelBundle(
         predictors=predictors,
         split=split,
@@ -195,4 +206,5 @@ def load_bundle(directory: str | Path) -> ModelBundle:
         logs=logs,
         data=dict(config.get("data", {})),
         fusion=FusionChoice.from_dict(fusion["choice"]) if fusion and "choice" in fusion else None,
+        spreads=spreads,
     )

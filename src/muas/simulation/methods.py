@@ -17,6 +17,7 @@ from collections.abc import Collection
 from dataclasses import dataclass, replace
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
@@ -28,6 +29,9 @@ from muas.prediction.registry import (
     is_learned,
 )
 from muas.safety.monitor import Activation
+
+if TYPE_CHECKING:  # the bundle's module imports PyTorch: workers load it only when needed
+    from muas.prediction.pipeline import ModelBundle
 
 BASE_METHODS = ("none", "mpc", "vo-mpc", "vo-mpc-alert", "mpc-long", "risk-mpc")
 """SPEC §8 method names; a ``:PREDICTOR`` suffix picks the intruder predictor."""
@@ -91,7 +95,7 @@ def resolve_method(method: Method, model_dir: str | Path | None) -> Method:
 
 
 @cache
-def _learned(model_dir: str) -> dict[str, Predictor]:
+def _learned(model_dir: str) -> ModelBundle:
     # One load per worker process: a bundle is read once, then reused by every run.
     import torch
 
@@ -99,21 +103,21 @@ def _learned(model_dir: str) -> dict[str, Predictor]:
 
     # One thread per worker: the campaign's parallelism is its processes.
     torch.set_num_threads(1)
-    return load_bundle(model_dir).predictors
+    return load_bundle(model_dir)
 
 
 def in_loop_predictor(
     method: Method, model_dir: str | Path | None, spread: SpreadKind = "averaged"
 ) -> Predictor:
     """The resolved method's predictor, built (physical, with the ``spread`` prior) or
-    loaded once per process (learned)."""
+    loaded once per process (learned, with its directory's averaged or per-window spread)."""
     name = method.predictor or resolve_method(method, model_dir).predictor
     assert name is not None  # resolve_method always names one
     if is_learned(name):
         if model_dir is None:
             raise MuasInputError(f"method {method.name!r} needs --model-dir")
-        predictors = _learned(str(model_dir))
-        if name not in predictors:
+        bundle = _learned(str(model_dir))
+        if name not in bundle.predictors:
             raise MuasInputError(f"{model_dir} has no {name!r} model")
-        return predictors[name]
+        return bundle.predictor(name, spread)
     return physical_predictor(name, spread)
