@@ -248,6 +248,7 @@ def test_simulate_flies_the_adsb_sensor_with_an_injected_fault(tmp_path: Path) -
         (["--fault", "gremlin"], "unknown --fault 'gremlin'"),
         (["--faults", "--fault", "nan"], "not both"),
         (["--sensor", "radar"], "unknown --sensor 'radar'"),
+        (["--spread", "wide"], "unknown spread 'wide'"),
     ],
 )
 def test_simulate_refuses_bad_sensor_and_fault_options(
@@ -268,6 +269,7 @@ def test_simulate_refuses_bad_sensor_and_fault_options(
         (["--noise", "0.5,abc"], "--noise must be comma-separated numbers"),
         (["--methods", "mpc:lstm"], "needs --model-dir"),
         (["--encounters", "0"], "--encounters must be >= 1"),
+        (["--spread", "wide"], "unknown spread 'wide' (choose from averaged, per-window)"),
     ],
 )
 def test_campaign_refuses_bad_options(tmp_path: Path, args: list[str], message: str) -> None:

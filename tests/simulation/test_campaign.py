@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -209,6 +210,13 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
     assert fingerprint["risk_ratios"] is True
     assert _settings(encounters=2, suite=SHORT_TRAFFIC, well_clear="do365").fingerprint() != (
         _settings(encounters=2, suite=SHORT_TRAFFIC).fingerprint()
+    )
+    # The per-window spread is another experiment; the averaged default leaves the
+    # fingerprint as earlier versions wrote it (their folders still resume).
+    assert "prior_spread" not in fingerprint["simulation"]
+    per_window = replace(SIMULATION, prior_spread="per-window")
+    assert _settings(simulation=per_window).fingerprint()["simulation"]["prior_spread"] == (
+        "per-window"
     )
     runs = run_campaign(settings, tmp_path / "c", None, jobs=1)
     assert runs["error"].isna().all()
