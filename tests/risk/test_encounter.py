@@ -13,7 +13,7 @@ import pytest
 
 from muas.data import TrajectoryTable
 from muas.errors import MuasInputError
-from muas.prediction.kinematic import ConstantTurnRate
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.priors import physical_predictor
 from muas.risk import TdcEstimator, TdcSettings
 from muas.risk.calibration import EncounterWorld, reliability
@@ -153,3 +153,18 @@ def test_time_aligned_is_better_calibrated_than_any_pair() -> None:
     any_pair_mean = scores.loc[scores["estimator"] == "any-pair", "mean_p"].iloc[0]
     assert any_pair_mean > observed  # the paper's rule overstates the risk
     assert table["count"].sum() == 2 * 400
+
+
+def test_each_forecasts_own_spread_scores_better_than_one_averaged_rmse() -> None:
+    # CV misses turning intruders by more the faster and harder they turn: a spread
+    # fitted per window says so, one RMSE(t) averaged over encounters cannot.
+    estimators = {"time-aligned": TdcEstimator(TdcSettings(joint_steps=1, rule="time-aligned"))}
+    brier = {
+        spread: reliability(
+            EncounterWorld(), ConstantVelocity(), estimators, n=400, seed=3, spread=spread
+        )[0]["brier"].iloc[0]
+        for spread in ("averaged", "per-window")
+    }
+    assert brier["per-window"] < brier["averaged"] - 0.005
+    with pytest.raises(ValueError, match="unknown spread 'wide'"):
+        reliability(EncounterWorld(), ConstantVelocity(), estimators, n=10, spread="wide")

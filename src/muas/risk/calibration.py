@@ -24,6 +24,7 @@ import pandas as pd
 from muas.data.windows import DEFAULT_WINDOW
 from muas.prediction.base import Predictor
 from muas.prediction.calibration import calibrate
+from muas.prediction.spread import WithSpread, fit_spread
 from muas.risk.base import RiskEstimator
 from muas.risk.encounter import path_from_forecast
 from muas.types import FloatArray
@@ -120,13 +121,16 @@ def reliability(
     seed: int = 0,
     bins: int = 10,
     joint_steps: int | None = None,
+    spread: str = "averaged",
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Brier scores and reliability bins of each estimator.
 
     ``joint_steps``: ``None`` scores P_c of the cones starting now (the
     event: within D_s during the next Tc steps); k scores P_total (the
     estimators' own k must be k), against the event during the next
-    k − 1 + Tc steps.
+    k − 1 + Tc steps. ``spread``: the predictor's RMSE(t) averaged over the
+    calibration encounters (``averaged``), or each forecast's own spread fitted on
+    them (``per-window``, :mod:`muas.prediction.spread`).
 
     Returns:
         ``scores`` (estimator, brier, mean_p, observed, n) and ``table``
@@ -136,7 +140,12 @@ def reliability(
     train = simulate(world, n, rng)
     both_history = np.concatenate([train["own_history"], train["intruder_history"]])
     both_future = np.concatenate([train["own_future"], train["intruder_future"]])
-    calibrated = calibrate(predictor, both_history, both_future)
+    calibrated: Predictor = calibrate(predictor, both_history, both_future)
+    if spread == "per-window":
+        predicted = predictor.forecast(both_history).mean
+        calibrated = WithSpread(predictor, fit_spread(both_history, both_future, predicted))
+    elif spread != "averaged":
+        raise ValueError(f"unknown spread {spread!r} (averaged, per-window)")
     test = simulate(world, n, rng)
     path_own, rmse_own = path_from_forecast(
         test["own_history"], calibrated.forecast(test["own_history"])
