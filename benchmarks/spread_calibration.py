@@ -9,7 +9,9 @@ number is the flight, so pieces of one flight never straddle parts), stratified
 by source group (a table's name up to its first ``_``, e.g. ``gliders``). On the
 validation windows each physical predictor gets (a) the averaged RMSE(t) of
 ``muas train`` and (b) a :class:`muas.prediction.spread.SpreadModel` fitted to
-its errors (``rms`` and ``coverage`` targets); on the test windows we print the
+its errors (``rms`` and ``coverage`` targets), beside the in-loop priors
+(``prior-averaged``, ``prior-per-window``: :mod:`muas.prediction.priors`, fitted on
+other traffic); on the test windows we print the
 share of per-axis errors inside the nominal 68 % and 95 % intervals and the
 Gaussian negative log-likelihood per axis (lower is better), overall and per group.
 """
@@ -30,6 +32,7 @@ from muas.data.windows import make_windows
 from muas.prediction.base import rmse_per_step
 from muas.prediction.ekf import KalmanPredictor
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.priors import physical_predictor
 from muas.prediction.spread import fit_spread
 
 Z68, Z95 = 0.9944578832097535, 1.959963984540054
@@ -110,6 +113,10 @@ def main() -> None:
         error = test_mean - test.future
         averaged = np.broadcast_to(rmse_per_step(val_mean, val.future), error.shape[:2])
         spreads = {"averaged": averaged}
+        # The in-loop priors (no model directory), fitted on other traffic.
+        for kind in ("averaged", "per-window"):
+            prior = physical_predictor(predictor.name, kind)  # type: ignore[arg-type]
+            spreads[f"prior-{kind}"] = prior.forecast(test.history).rmse
         for target in ("rms", "coverage"):
             model = fit_spread(val.history, val.future, val_mean, target=target)  # type: ignore[arg-type]
             spreads[f"per-window-{target}"] = model.spread(test.history)

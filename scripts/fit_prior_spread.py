@@ -8,9 +8,10 @@ each forecast (``muas.prediction.priors``). This fits a
 sampled from the three shipped MIT Lincoln Laboratory encounter models (models of
 real OpenSky traffic: fixed-wing with and without code 1200, rotorcraft; every
 altitude layer as the model draws it), ``--tracks`` 300 s tracks per model at the
-default window (L = 10, H = 20 at 1 s), every window (stride 1), clean histories
-(the tracker's noise is the residual feature's). The seed is not one a campaign
-uses for its intruders. Writes src/muas/prediction/prior_spread.json.
+default window (L = 10, H = 20 at 1 s), every window (stride 1), with N(0, σ²)
+noise on each history, σ uniform in [0, 10] m (the tracker's error; the residual
+feature measures it). The seed is not one a campaign uses for its intruders.
+Writes src/muas/prediction/prior_spread.json.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.spread import fit_spread
 
 MODELS = ("fwse-1200exclude", "fwse-1200only", "rotorcraft")
+NOISE_M = 10.0
 OUT = Path(__file__).resolve().parents[1] / "src/muas/prediction/prior_spread.json"
 
 
@@ -48,10 +50,15 @@ def main() -> None:
     table = TrajectoryTable.from_frame(pd.concat(frames, ignore_index=True), source="prior")
     window = DEFAULT_WINDOW
     windows = make_windows(table, window.history, window.horizon, window.step_s)
+    # In the loop the predictor sees tracked, not true, positions: each history gets
+    # N(0, σ²) noise with σ uniform in [0, NOISE_M] (the future stays the truth), so the
+    # residual feature spans what tracks show.
+    sigma = rng.uniform(0.0, NOISE_M, (len(windows), 1, 1))
+    history = windows.history + rng.normal(size=windows.history.shape) * sigma
     spreads = {}
     for predictor in (ConstantVelocity(), ConstantTurnRate(), KalmanPredictor()):
-        predicted = predictor.forecast(windows.history).mean
-        spreads[predictor.name] = fit_spread(windows.history, windows.future, predicted).to_dict()
+        predicted = predictor.forecast(history).mean
+        spreads[predictor.name] = fit_spread(history, windows.future, predicted).to_dict()
         print(predictor.name, "fitted on", len(windows), "windows")
     document = {
         "about": (
@@ -64,6 +71,7 @@ def main() -> None:
         "duration_s": 300.0,
         "seed": args.seed,
         "windows": len(windows),
+        "history_noise_m": [0.0, NOISE_M],
         "window": {"history": window.history, "horizon": window.horizon, "step_s": window.step_s},
         "spread": spreads,
     }

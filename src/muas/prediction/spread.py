@@ -101,6 +101,12 @@ class SpreadModel:
     target: SpreadTarget = "rms"
     """What the fit matches on validation: the Gaussian likelihood alone (``rms``), or
     also the 95 % interval's coverage (``coverage``)."""
+    low: FloatArray | None = None
+    """Shape (K,): the smallest regressors seen in the fit; a window's are clipped to
+    [low, high] so that the power law never extrapolates beyond its data (a model fitted
+    on clean histories meets noisy ones, slow aircraft meet airliners)."""
+    high: FloatArray | None = None
+    """Shape (K,): the largest regressors seen in the fit."""
 
     @property
     def horizon(self) -> int:
@@ -108,7 +114,10 @@ class SpreadModel:
 
     def spread(self, history: FloatArray) -> FloatArray:
         """Per-axis spread (standard deviation) of each window's forecast, (n, H), metres."""
-        log_variance = log_features(history) @ self.coefficients.T  # (n, H)
+        regressors = log_features(history)
+        if self.low is not None and self.high is not None:
+            regressors = np.clip(regressors, self.low, self.high)
+        log_variance = regressors @ self.coefficients.T  # (n, H)
         result: FloatArray = np.exp(0.5 * log_variance) * self.scale[None, :]
         return result
 
@@ -119,6 +128,8 @@ class SpreadModel:
             "coefficients": self.coefficients.tolist(),
             "scale": self.scale.tolist(),
             "target": self.target,
+            "low": None if self.low is None else self.low.tolist(),
+            "high": None if self.high is None else self.high.tolist(),
         }
 
     @classmethod
@@ -144,7 +155,14 @@ class SpreadModel:
         target = data.get("target", "rms")
         if target not in ("rms", "coverage"):
             raise ValueError(f"unknown spread target {target!r}")
-        return cls(coefficients, scale, target)
+        bounds = [
+            None if data.get(key) is None else np.asarray(data[key], dtype=float)
+            for key in ("low", "high")
+        ]
+        for bound in bounds:
+            if bound is not None and bound.shape != (coefficients.shape[1],):
+                raise ValueError(f"spread bounds have shape {bound.shape}")
+        return cls(coefficients, scale, target, bounds[0], bounds[1])
 
 
 def _fit_log_linear(
@@ -217,13 +235,15 @@ def fit_spread(
         )
     squared = np.mean(error**2, axis=2)  # (n, H): per-axis mean squared error
     horizon = squared.shape[1]
-    model = SpreadModel(_fit_log_linear(regressors, squared), np.ones(horizon), "rms")
+    low, high = regressors.min(axis=0), regressors.max(axis=0)
+    theta = _fit_log_linear(regressors, squared)
+    model = SpreadModel(theta, np.ones(horizon), "rms", low, high)
     if target == "rms":
         return model
     spread = model.spread(history)
     standardised = np.abs(error) / np.maximum(spread, 1e-9)[..., None]  # (n, H, 3)
     quantile = np.quantile(standardised.transpose(1, 0, 2).reshape(horizon, -1), 0.95, axis=1)
-    return SpreadModel(model.coefficients, quantile / _Z95, "coverage")
+    return SpreadModel(theta, quantile / _Z95, "coverage", low, high)
 
 
 @dataclass(frozen=True)
