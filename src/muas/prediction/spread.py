@@ -28,11 +28,12 @@ directory as well as the networks, and needs no retraining.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
 
-from muas.prediction.base import Forecast, Predictor, check_history
+from muas.prediction.base import Forecast, Predictor
 from muas.types import FloatArray
 
 SPREAD_FEATURES = ("bias", "speed", "acceleration", "climb", "residual")
@@ -45,6 +46,18 @@ SpreadTarget = Literal["rms", "coverage"]
 _Z95 = 1.959963984540054
 
 
+@lru_cache(maxsize=16)
+def _quadratic_fit(length: int) -> tuple[FloatArray, FloatArray]:
+    """Design (L, 3) and pseudo-inverse (3, L) of a least-squares quadratic per axis,
+    position = c0 + c1·t + c2·t² with t = 0 at the last sample (read-only, cached)."""
+    steps = np.arange(length, dtype=float) - (length - 1)
+    design = np.column_stack([np.ones(length), steps, steps**2])
+    pinv = np.linalg.pinv(design)
+    design.flags.writeable = False
+    pinv.flags.writeable = False
+    return design, pinv
+
+
 def spread_features(history: FloatArray) -> FloatArray:
     """Features of :data:`SPREAD_FEATURES` for each window, shape (n, 5).
 
@@ -54,11 +67,8 @@ def spread_features(history: FloatArray) -> FloatArray:
     windows = np.asarray(history, dtype=float)
     if windows.ndim == 2:
         windows = windows[None]
-    length = windows.shape[1]
-    steps = np.arange(length, dtype=float) - (length - 1)  # last sample at 0
-    # Least-squares quadratic per axis: position = c0 + c1·t + c2·t², at the last sample.
-    design = np.column_stack([np.ones(length), steps, steps**2])
-    coefficients = np.einsum("kl,nld->nkd", np.linalg.pinv(design), windows)  # (n, 3, 3)
+    design, pinv = _quadratic_fit(windows.shape[1])
+    coefficients = np.einsum("kl,nld->nkd", pinv, windows)  # (n, 3, 3)
     velocity = coefficients[:, 1]  # m/step at the last sample
     acceleration = 2.0 * coefficients[:, 2]  # m/step²
     fitted = np.einsum("lk,nkd->nld", design, coefficients)
@@ -270,7 +280,8 @@ class WithSpread:
         return self.inner.step_s
 
     def forecast(self, history: FloatArray) -> Forecast:
-        windows = check_history(history, self.inner.history, self.inner.name)
-        raw = self.inner.forecast(windows)
+        raw = self.inner.forecast(history)  # checks the history, and raises on a bad one
+        windows = np.asarray(history, dtype=float)
+        windows = (windows[None] if windows.ndim == 2 else windows)[:, -self.inner.history :]
         rmse = self.model.spread(windows)[:, : raw.rmse.shape[1]]
         return Forecast(mean=raw.mean, rmse=rmse, covariance=raw.covariance)
