@@ -6,22 +6,20 @@ time-aligned TDC probabilities are under-confident below 0.4 and over-confident
 above 0.7 with it, docs/risk.md). A :class:`SpreadModel` predicts each window's
 per-axis error variance at every step from what the history shows:
 
-    var_i(t) = Σ_k β_k(t) φ_k(history_i),   β_k(t) ≥ 0
+    log var_i(t) = θ(t) · [1, log(φ_k(history_i) + floor_k)]
 
-with the features φ of :data:`SPREAD_FEATURES` (a constant, the squared
-horizontal speed, horizontal acceleration, vertical speed and the fit residual
-of the history) and β fitted per step by non-negative least squares on the
-validation windows' squared errors, so the variance is positive by construction
-and its mean over the validation windows matches their mean squared error. The
-model is predictor-agnostic (it is fitted on any predictor's own errors) and
-costs one small matrix product per forecast. A last per-step factor can set the
-nominal 95 % interval to hold 95 % of the validation errors (``target =
-"coverage"``), since the errors are heavier-tailed than a Gaussian even after
-conditioning.
+with the features φ of :data:`SPREAD_FEATURES` (the squared horizontal speed,
+horizontal acceleration, vertical speed and the fit residual of the history),
+θ fitted per step by maximising the Gaussian likelihood of the predictor's own
+validation errors (convex in θ), and each regressor clipped to the range seen in
+the fit. A last per-step factor sets the nominal 95 % interval to hold 95 % of
+the validation errors (``target = "coverage"``, the default), since the errors
+are heavier-tailed than a Gaussian even after conditioning. The model is
+predictor-agnostic and costs one small matrix product per forecast.
 
-This is a post-hoc heteroscedastic model (regression of the squared residuals
-on features of the input), chosen over a Gaussian-NLL head of the networks
-because it serves the physical predictors that fly in the loop without a model
+This is a post-hoc heteroscedastic model (a regression of the error variance on
+features of the input), chosen over a Gaussian-NLL head of the networks because
+it serves the physical predictors that fly in the loop without a model
 directory as well as the networks, and needs no retraining.
 """
 
