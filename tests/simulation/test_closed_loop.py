@@ -236,3 +236,19 @@ def test_bad_scenario_files_are_refused(
     text = GOOD.replace(*change, 1)
     with pytest.raises(MuasInputError, match=message):
         load_scenario(_write(tmp_path / "bad.toml", text))
+
+
+def test_risk_mpc_can_assess_the_separation_its_plan_keeps() -> None:
+    # A head-on pass 100 m abeam: outside the paper's D_s = 40 m, inside the NMAC volume
+    # and the 160 m the plan keeps. Asked about 160 m, the risk sees the conflict.
+    from muas.simulation.wiring import SimulationSettings
+
+    encounter = head_on(miss_m=100.0)
+    method = parse_method("risk-mpc")
+    predictor = physical_predictor("ctr", "per-window")
+    default = simulate(encounter, method, predictor, 1.0, 0, SimulationSettings()).metrics
+    planned = SimulationSettings(risk_mpc_separation_m=160.0)
+    wide = simulate(encounter, method, predictor, 1.0, 0, planned).metrics
+    assert wide["max_collision_prob"] > default["max_collision_prob"] + 0.3
+    assert np.isfinite(wide["alert_time_s"])
+    assert wide["min_separation_h_m"] > default["min_separation_h_m"]

@@ -129,6 +129,8 @@ class CampaignSettings:
                 monitor.pop(key, None)
         if data["simulation"].get("prior_spread") == "averaged":
             data["simulation"].pop("prior_spread")
+        if data["simulation"].get("risk_mpc_separation_m", 0) is None:
+            data["simulation"].pop("risk_mpc_separation_m")
         if isinstance(self.sensor, WhiteSensor) and monitor.get("sensor_error_in_risk"):
             monitor.pop("sensor_error_in_risk")  # no effect with the white sensor
         result: dict[str, Any] = json.loads(json.dumps(data, default=str))

@@ -54,6 +54,11 @@ class SimulationSettings:
     risk_mpc_alert: AlertFilterSettings = field(default_factory=AlertFilterSettings)
     """``risk-mpc``'s alert filter (persistence 2 of 3, hysteresis 0.1 / 0.05, clear
     after 3 s); the paper's methods keep the plain threshold."""
+    risk_mpc_separation_m: float | None = None
+    """D_s of ``risk-mpc``'s risk estimate, m: ``None`` keeps the monitor's (the paper's
+    40 m); a user may set the separation its planner keeps (``plan_separation_m``,
+    160 m, past the NMAC volume), so that the alert asks about the event the plan
+    avoids."""
     prior_spread: SpreadKind = "averaged"
     """Spread of an in-loop physical predictor (no model directory): its prior RMSE(t)
     averaged over generated GA maneuvers, or each forecast's own spread fitted on
@@ -85,6 +90,8 @@ def build_monitor(
         tdc = replace(
             monitor_settings.tdc, rule=settings.risk_mpc_rule, joint=settings.risk_mpc_joint
         )
+        if settings.risk_mpc_separation_m is not None:
+            tdc = replace(tdc, separation_m=settings.risk_mpc_separation_m)
         monitor_settings = replace(monitor_settings, tdc=tdc)
         alerting = make_alert_rule(settings.risk_mpc_alert)
     elif method.controller is not None:
