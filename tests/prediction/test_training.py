@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +109,19 @@ def test_a_model_directory_without_spreads_loads_averaged_only(
     assert loaded.predictor("ctr") is loaded.predictors["ctr"]
     with pytest.raises(MuasInputError, match="'ctr' model has no per-window spread"):
         loaded.predictor("ctr", "per-window")
+    # A campaign that would fail every run on it says so once, before any work.
+    out = tmp_path / "campaign"
+    args = ["--model-dir", str(copy), "--methods", "vo-mpc:lstm", "--spread", "per-window"]
+    result = subprocess.run(
+        [sys.executable, "-m", "muas.cli.main", "campaign", *args, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert result.returncode == 2
+    assert "'lstm' model has no per-window spread" in result.stderr
+    assert not out.exists()
 
 
 def test_bad_model_directories(tmp_path: Path, saved_bundle: Path) -> None:

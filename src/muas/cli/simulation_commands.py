@@ -20,6 +20,7 @@ from muas.data.io import atomic_directory, atomic_path, check_output_directory
 from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
 from muas.prediction.priors import check_spread_kind
+from muas.prediction.registry import is_learned
 from muas.prediction.store import load_bundle
 from muas.reporting.figures import avoidance_figure, save_figure
 from muas.reporting.tables import table3_markdown
@@ -472,7 +473,13 @@ def campaign(
         faults=FaultSettings() if faults else None,
     )
     if model_dir is not None:
-        load_bundle(model_dir)  # a bad --model-dir fails now, with its message
+        bundle = load_bundle(model_dir)  # a bad --model-dir fails now, with its message
+        if simulation.prior_spread == "per-window":
+            # Every run would fail on a directory without per-window spreads: say it once.
+            for name in method_list:
+                learned = resolve_method(parse_method(name), model_dir).predictor
+                if learned is not None and is_learned(learned) and learned in bundle.predictors:
+                    bundle.predictor(learned, "per-window")
     if training_data is not None and model_dir is None:
         raise MuasInputError("--training-data is checked against --model-dir; give both")
     dataset = None
