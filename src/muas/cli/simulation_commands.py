@@ -64,6 +64,16 @@ _CAMPAIGN = CampaignSettings()
 
 log = logging.getLogger("muas")
 
+_SPREAD_OPTION = click.option(
+    "--spread",
+    default="averaged",
+    show_default=True,
+    help="Spread of an in-loop physical predictor: averaged (the prior RMSE(t) of "
+    "generated GA maneuvers) or per-window (each forecast's own, fitted on "
+    "encounter-model traffic).",
+)
+"""``--spread``, shared by ``simulate`` and ``campaign``."""
+
 
 def default_scenario() -> Scenario:
     """SPEC §7's example: a head-on at 70 m/s closing, 5 m miss, 40 s, the default σ."""
@@ -109,14 +119,7 @@ def default_scenario() -> Scenario:
     help=f"Inject one fault of this kind ({', '.join(FAULT_KINDS)}): start and duration "
     "drawn as in campaigns from the seed.",
 )
-@click.option(
-    "--spread",
-    default="averaged",
-    show_default=True,
-    help="Spread of an in-loop physical predictor: averaged (the prior RMSE(t) of "
-    "generated GA maneuvers) or per-window (each forecast's own, fitted on "
-    "encounter-model traffic).",
-)
+@_SPREAD_OPTION
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Run folder.")
 def simulate(
     scenario: Path | None,
@@ -377,14 +380,7 @@ def write_campaign_outputs(
     help="Draw at most one fault per run (track lost, outliers, frozen or NaN reports, a "
     "failing solver or predictor) and write daa_faults.csv.",
 )
-@click.option(
-    "--spread",
-    default="averaged",
-    show_default=True,
-    help="Spread of an in-loop physical predictor: averaged (the prior RMSE(t) of "
-    "generated GA maneuvers) or per-window (each forecast's own, fitted on "
-    "encounter-model traffic).",
-)
+@_SPREAD_OPTION
 @click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def campaign(
     encounters: int,
