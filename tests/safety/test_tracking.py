@@ -214,3 +214,65 @@ def test_an_outlier_the_gate_let_through_does_not_spoil_the_track_for_good() -> 
     assert tracker.counts.rejected >= 2
     assert np.linalg.norm(tracker.state[:3] - _truth(90.0)) < 60.0
     np.testing.assert_allclose(tracker.state[3:6], VELOCITY, atol=15.0)
+
+
+def _frozen_flight(tracker: KalmanTracker, every: int) -> list[float]:
+    """Reports every ``every`` steps for 30 s, frozen (the last one repeated) from 10 to
+    15 s; the velocity error (m/s) at the end of the freeze, and the position error at
+    15 and 30 s (m)."""
+    rng = np.random.default_rng(3)
+    frozen = None
+    errors = []
+    for k in range(301):
+        t = 0.1 * k
+        if k % every:
+            tracker.coast()
+        else:
+            report = _truth(t) + rng.normal(0.0, 2.0, 3)
+            if 100 <= k <= 150:
+                frozen = report if frozen is None else frozen
+                report = frozen
+            tracker.update(report)
+        if k == 150:
+            errors.append(float(np.linalg.norm(tracker.state[3:6] - VELOCITY)))
+        if k in (150, 300):
+            errors.append(float(np.linalg.norm(tracker.state[:3] - _truth(t))))
+    return errors
+
+
+@pytest.mark.parametrize("sensor", ["white", "adsb"])
+def test_frozen_reports_are_set_aside_and_the_track_keeps_its_velocity(sensor: str) -> None:
+    # A stuck transponder re-sends its last position for 5 s. Fused, the repeats pull the
+    # velocity towards zero and the gate's restart fits a parked aircraft through them;
+    # set aside, the track coasts on its velocity (drifting with its acceleration estimate).
+    every = 1 if sensor == "white" else 10
+    checked = KalmanTracker(0.1, 2.0, gate=CHI2_GATE_3DOF)
+    velocity_error, freeze_error, final_error = _frozen_flight(checked, every)
+    assert checked.counts.repeated == (50 if sensor == "white" else 5)
+    assert checked.counts.restarts == 0
+    assert velocity_error < 10.0
+    assert freeze_error < 40.0
+    assert final_error < 5.0
+    fused = KalmanTracker(0.1, 2.0, gate=CHI2_GATE_3DOF, repeat_motion_m=None)
+    velocity_fused, freeze_fused, _ = _frozen_flight(fused, every)
+    assert fused.counts.repeated == 0
+    assert velocity_fused > 3 * velocity_error
+    assert freeze_fused > 3 * freeze_error
+
+
+def test_a_hovering_aircraft_measured_without_noise_is_not_a_frozen_one() -> None:
+    tracker = KalmanTracker(0.1, 0.0)
+    hover = np.array([10.0, 20.0, 100.0])
+    for _ in range(50):
+        tracker.update(hover)
+    assert tracker.counts.repeated == 0
+    assert tracker.counts.fused == 50
+    np.testing.assert_allclose(tracker.state[:3], hover, atol=1e-9)
+
+
+def test_the_repeat_check_can_be_switched_off() -> None:
+    tracker = KalmanTracker(0.1, 2.0, repeat_motion_m=None)
+    for k in range(50):
+        tracker.update(_truth(0.1 * min(k, 20)))
+    assert tracker.counts.repeated == 0
+    assert tracker.counts.fused == 50

@@ -20,6 +20,7 @@ from muas.data import write_table
 from muas.errors import MuasInputError
 from muas.simulation import CampaignSettings, SimulationSettings, SuiteSettings, run_campaign
 from muas.simulation.campaign import CHECKPOINT, Task, make_tasks, run_local, run_task
+from muas.simulation.faults import FaultSettings
 from muas.simulation.provenance import (
     DEFAULT_INTRUDER_SEED_OFFSET,
     FINGERPRINT_KEY,
@@ -218,6 +219,11 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
     assert _settings(simulation=per_window).fingerprint()["simulation"]["prior_spread"] == (
         "per-window"
     )
+    # Setting frozen repeats aside changes only faulted runs: a faulted fingerprint says so
+    # (a faulted folder flown when they were fused does not resume), others are unchanged.
+    assert "repeat_motion_m" not in fingerprint["simulation"]["monitor"]
+    faulted = _settings(faults=FaultSettings()).fingerprint()
+    assert faulted["simulation"]["monitor"]["repeat_motion_m"] == 1.0
     runs = run_campaign(settings, tmp_path / "c", None, jobs=1)
     assert runs["error"].isna().all()
     assert set(runs["kind"]) == {"fwse-1200exclude"}

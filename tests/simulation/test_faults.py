@@ -150,8 +150,14 @@ def test_a_closed_loop_run_survives_every_fault(kind: str, sensor: str) -> None:
         # Every outlier (200-800 m off, σ = 2 m) is gated out.
         expected = round((row["fault_end_s"] - row["fault_start_s"]) / 0.1) + 1
         assert row["rejected_measurements"] == expected
-    elif kind == "frozen" and sensor == "white":
-        assert row["rejected_measurements"] > 0
+    elif kind == "frozen":
+        # Every frozen report is a repeat of the last one before the fault: set aside.
+        steps = np.arange(0.0, 30.0, 0.1)
+        in_window = (steps >= row["fault_start_s"] - 1e-9) & (steps <= row["fault_end_s"] + 1e-9)
+        frozen = int(in_window.sum())
+        expected = frozen if sensor == "white" else row["repeated_measurements"]
+        assert row["repeated_measurements"] == expected >= 1
+        assert row["rejected_measurements"] == 0
     elif kind == "nan":
         assert row["missing_measurements"] >= 1
     elif kind == "solver":

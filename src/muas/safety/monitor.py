@@ -21,8 +21,9 @@ P_total), built from :class:`MonitorSettings`.
 
 Imperfect surveillance (docs/evaluation.md, "Sensors and faults"): the intruder's
 measurement may be missing at a step (``None`` or NaN: its tracker coasts), carry
-its age (a delayed report, fused at its time of validity), or be gated out by
-the tracker. Until the intruder's first measurement there is nothing to assess
+its age (a delayed report, fused at its time of validity), be gated out by
+the tracker, or repeat the previous report exactly (a frozen one: set aside as
+missing by the tracker). Until the intruder's first measurement there is nothing to assess
 or avoid. A forecast (or risk estimate) that is not finite raises the alert:
 fail-safe, because the last assessment says nothing about a conflict that
 develops while the predictor is down, and the avoidance controller needs only
@@ -49,6 +50,7 @@ from muas.risk.tdc import TdcEstimator, TdcSettings
 from muas.safety.alerting import AlertRule, ThresholdAlert
 from muas.safety.paths import NominalPath
 from muas.safety.tracking import (
+    REPEAT_MOTION_M,
     KalmanTracker,
     TrackCounts,
     Tracker,
@@ -99,6 +101,10 @@ class MonitorSettings:
     innovation_gate: float | None = None
     """Chi-square threshold (3 dof) of the intruder tracker's innovation gate (e.g.
     :data:`~muas.safety.tracking.CHI2_GATE_3DOF`); None: no gate (the paper's)."""
+    repeat_motion_m: float | None = REPEAT_MOTION_M
+    """The intruder tracker sets aside a report that repeats the previous one exactly
+    while the track moves more than this since (a frozen report, treated as missing; see
+    :class:`~muas.safety.tracking.KalmanTracker`), metres; None: every report is fused."""
     control_prediction: ControlPrediction = "tracker"
     """Where the controller's intruder positions (over its 2–4 s horizon) come from:
     ``tracker``, a coordinated-turn extrapolation of the latest filtered state at the
@@ -124,6 +130,8 @@ class MonitorSettings:
             )
         if self.innovation_gate is not None and not self.innovation_gate > 0:
             raise MuasInputError(f"innovation gate must be > 0, got {self.innovation_gate}")
+        if self.repeat_motion_m is not None and not self.repeat_motion_m >= 0:
+            raise MuasInputError(f"repeat motion must be >= 0 m, got {self.repeat_motion_m}")
         for name in ("vo_range_m", "release_s", "tracking_gain", "jerk_sigma"):
             if not getattr(self, name) > 0:
                 raise MuasInputError(f"monitor {name} must be > 0, got {getattr(self, name)}")
@@ -213,7 +221,11 @@ class SafetyMonitor:
 
     def _default_intruder_trackers(self) -> TrackerFactory:
         s = self.settings
-        if s.intruder_sigma_m is None and s.innovation_gate is None:
+        if (
+            s.intruder_sigma_m is None
+            and s.innovation_gate is None
+            and s.repeat_motion_m == REPEAT_MOTION_M
+        ):
             return kalman_trackers(self.model.dt_s, s.noise_sigma_m, s.jerk_sigma)
 
         def make() -> Tracker:
@@ -223,6 +235,7 @@ class SafetyMonitor:
                 s.jerk_sigma,
                 measurement_sigmas_m=s.intruder_sigma_m,
                 gate=s.innovation_gate,
+                repeat_motion_m=s.repeat_motion_m,
             )
 
         return make

@@ -22,6 +22,10 @@ above a threshold, and after ``restart_after`` rejections in a row the track is
 restarted from them (re-initiation from a straight-line fit through the rejected
 measurements: a gate must not lock a manoeuvring aircraft out for ever, and the
 old velocity is not trusted: an outlier the gate let through may have spoiled it).
+A report that repeats the previous one exactly while the track moves (a frozen
+transponder or decoder) is treated as missing (``repeat_motion_m``): on 4 281
+faulted encounter-model encounters, fusing such repeats made frozen reports the
+costliest fault (NMAC 3.7 % with ``risk-mpc`` against 0.6 % without a fault).
 """
 
 from __future__ import annotations
@@ -45,6 +49,9 @@ honest measurement in 10 000."""
 RESTART_AFTER = 4
 """Consecutive gate rejections after which the track is restarted at the measurement."""
 
+REPEAT_MOTION_M = 1.0
+"""Track motion since a report above which an exact repeat of it is a frozen report, m."""
+
 
 def jerk_noise(dt_s: float, jerk_sigma: float) -> FloatArray:
     """Q (9, 9) of a piecewise-constant jerk of standard deviation ``jerk_sigma`` (m/s³)."""
@@ -67,6 +74,8 @@ class TrackCounts:
     """Measurements the innovation gate rejected."""
     stale: int = 0
     """Reports older than the last fused one (out of order), not fused."""
+    repeated: int = 0
+    """Reports repeating the previous one exactly while the track moves (frozen), not fused."""
     restarts: int = 0
     """Track restarts after ``restart_after`` rejections in a row."""
 
@@ -141,6 +150,14 @@ class KalmanTracker:
     paper's filter)."""
     restart_after: int = RESTART_AFTER
     """After this many gate rejections in a row the track restarts from them."""
+    repeat_motion_m: float | None = REPEAT_MOTION_M
+    """A report equal to the previous one in every coordinate, while the track has the
+    aircraft moving more than this since that report, is a frozen repeat (a stuck
+    transponder or decoder re-sending its last position) and is treated as missing:
+    fused, such repeats pull the velocity towards zero, and after ``restart_after`` gate
+    rejections the restart would fit a stationary aircraft through them. An honest
+    measurement with noise never repeats to the last bit; a hovering aircraft measured
+    without noise may, and is kept (its track barely moves). None: every report is used."""
     counts: TrackCounts = field(default_factory=TrackCounts)
 
     def __post_init__(self) -> None:
@@ -157,6 +174,11 @@ class KalmanTracker:
         # The rejected measurements since the last fused one: (time of validity after
         # the last fused one's, s; position).
         self._streak: list[tuple[float, FloatArray]] = []
+        # The repeat check: the steps seen (each update or coast is one), and the latest
+        # distinct finite report with the clock when it first arrived.
+        self._clock_s = 0.0
+        self._last_report: FloatArray | None = None
+        self._last_report_s = 0.0
 
     def start(self, position: FloatArray, velocity: FloatArray | None = None) -> None:
         """Initialise at a measured position (and a known velocity, if any)."""
@@ -186,6 +208,10 @@ class KalmanTracker:
 
     def coast(self) -> FloatArray:
         """No measurement this step: predict one step (the covariance grows)."""
+        self._clock_s += self.dt_s
+        return self._coast()
+
+    def _coast(self) -> FloatArray:
         self.counts.coasted += 1
         if self.started:
             x, p = kf_predict(self.state[None], self.covariance, self._f, self._q)
@@ -193,15 +219,31 @@ class KalmanTracker:
             self._since_fused_s += self.dt_s
         return self.position_velocity
 
+    def _repeated(self, z: FloatArray) -> bool:
+        """Whether ``z`` (finite) is a frozen repeat of an earlier report: equal to the
+        latest distinct one, with the track moving more than ``repeat_motion_m`` since that
+        first arrived. A new value becomes the latest distinct report."""
+        if self._last_report is None or not np.array_equal(self._last_report, z):
+            self._last_report, self._last_report_s = z.copy(), self._clock_s
+            return False
+        if self.repeat_motion_m is None or not self.started:
+            return False
+        speed = float(np.linalg.norm(self.state[3:6]))
+        return speed * (self._clock_s - self._last_report_s) > self.repeat_motion_m
+
     def update(self, measurement: FloatArray, age_s: float = 0.0) -> FloatArray:
         """Fuse a position measurement (3,) valid ``age_s`` s ago; returns [p, v] (6,) now.
 
         A non-finite measurement is a missing one (the track coasts). Without a gate and
         with no age this is exactly the paper's filter step (predict Δt, update)."""
+        self._clock_s += self.dt_s
         z = np.asarray(measurement, dtype=float)
         if z.shape != (3,) or not np.all(np.isfinite(z)):
             self.counts.nonfinite += 1
-            return self.coast()
+            return self._coast()
+        if self._repeated(z):
+            self.counts.repeated += 1
+            return self._coast()
         if not self.started:
             self.start(z)
             self.counts.fused += 1
@@ -218,7 +260,7 @@ class KalmanTracker:
         gap_s = self._since_fused_s + self.dt_s - age_s
         if gap_s < -1e-9:
             self.counts.stale += 1
-            return self.coast()
+            return self._coast()
         x, p = self._predict(*self._fused, max(gap_s, 0.0))
         innovation = z - x[:3]
         spread = p[:3, :3] + self._r
@@ -227,7 +269,7 @@ class KalmanTracker:
             self._streak.append((max(gap_s, 0.0), z))
             if len(self._streak) < self.restart_after:
                 self.counts.rejected += 1
-                return self.coast()
+                return self._coast()
             self._restart(age_s)
             return self.position_velocity
         self._streak = []

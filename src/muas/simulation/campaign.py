@@ -35,6 +35,7 @@ from muas.data.io import atomic_path, check_output_directory
 from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
 from muas.prediction.registry import is_learned
+from muas.safety.tracking import REPEAT_MOTION_M
 from muas.simulation.encounters import Encounter, EncounterSampler, SuiteSettings
 from muas.simulation.faults import NO_FAULT, FaultSettings
 from muas.simulation.methods import Method, in_loop_predictor, parse_method, resolve_method
@@ -127,6 +128,11 @@ class CampaignSettings:
         for key in ("intruder_sigma_m", "innovation_gate"):
             if monitor.get(key) is None:
                 monitor.pop(key, None)
+        if self.faults is None and monitor.get("repeat_motion_m") == REPEAT_MOTION_M:
+            # Only a frozen-report fault repeats a report: without faults no run changes.
+            # With faults it stays, so a faulted folder flown before frozen repeats were set
+            # aside (they were fused) does not resume with runs that set them aside.
+            monitor.pop("repeat_motion_m")
         if data["simulation"].get("prior_spread") == "averaged":
             data["simulation"].pop("prior_spread")
         if data["simulation"].get("risk_mpc_separation_m", 0) is None:

@@ -211,7 +211,8 @@ def daa_fault_table(runs: pd.DataFrame, well_clear: WellClear = "suas") -> pd.Da
     """One row per (noise, method, fault kind) of a faulted campaign: ``n`` completed runs,
     collision / NMAC / LoWC / alert rates in % with Clopper–Pearson 95 % intervals, the
     failed runs, and the means per run of ``missing_measurements``,
-    ``rejected_measurements``, ``track_restarts`` and ``nonfinite_forecasts``. ``fault``
+    ``rejected_measurements``, ``repeated_measurements``, ``track_restarts`` and
+    ``nonfinite_forecasts``. ``fault``
     ``none`` is the runs that drew no fault (the same campaign's baseline). Empty when
     the runs have no ``fault`` column (no faults)."""
     if "fault" not in runs:
@@ -243,6 +244,7 @@ def daa_fault_table(runs: pd.DataFrame, well_clear: WellClear = "suas") -> pd.Da
                 for column in (
                     "missing_measurements",
                     "rejected_measurements",
+                    "repeated_measurements",
                     "track_restarts",
                     "nonfinite_forecasts",
                 ):
@@ -267,11 +269,12 @@ def daa_fault_markdown(table: pd.DataFrame) -> str:
         "",
         "Rates in % with Clopper–Pearson 95 % intervals over the runs that drew each fault "
         "(`none`: the runs that drew none). Means per run of the intruder measurements "
-        "missing and rejected by the innovation gate, and of the non-finite forecasts.",
+        "missing, rejected by the innovation gate and set aside as frozen repeats, and of the "
+        "non-finite forecasts.",
         "",
         "| σ (m) | method | fault | n | collision % | NMAC % | LoWC % | alert % | missing "
-        "| rejected | non-finite forecasts | failed |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| rejected | repeated | non-finite forecasts | failed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in table.to_dict("records"):
         rate = {
@@ -282,6 +285,7 @@ def daa_fault_markdown(table: pd.DataFrame) -> str:
             f"| {r['noise']:g} | {r['method']} | {r['fault']} | {r['n']} | {rate['collision']} "
             f"| {rate['nmac']} | {rate['lowc']} | {rate['alert']} "
             f"| {r['mean_missing_measurements']:.1f} | {r['mean_rejected_measurements']:.1f} "
+            f"| {r.get('mean_repeated_measurements', math.nan):.1f} "
             f"| {r['mean_nonfinite_forecasts']:.1f} | {r['failed_runs']} |"
         )
     return "\n".join(lines) + "\n"

@@ -404,7 +404,8 @@ def robustness_metrics(
     ``fault_start_s``, ``fault_end_s`` (None without a fault), ``reports`` (intruder
     reports delivered), ``missing_measurements`` (reports due but not delivered, and
     delivered ones that were NaN), ``rejected_measurements`` (by the innovation gate),
-    ``stale_measurements``, ``track_restarts``, ``nonfinite_forecasts`` (each raised the
+    ``stale_measurements``, ``repeated_measurements`` (frozen repeats treated as missing),
+    ``track_restarts``, ``nonfinite_forecasts`` (each raised the
     alert) and ``forced_solver_failures`` (solves failed by the solver fault)."""
     counts = monitor.track_counts
     return {
@@ -417,6 +418,7 @@ def robustness_metrics(
         "missing_measurements": int((reports.due & ~reports.delivered).sum()) + counts.nonfinite,
         "rejected_measurements": int(counts.rejected),
         "stale_measurements": int(counts.stale),
+        "repeated_measurements": int(counts.repeated),
         "track_restarts": int(counts.restarts),
         "nonfinite_forecasts": int(monitor.nonfinite_forecasts),
         "forced_solver_failures": int(forced_solves),
