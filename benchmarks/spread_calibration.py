@@ -12,7 +12,8 @@ validation windows each physical predictor gets (a) the averaged RMSE(t) of
 its errors (``rms`` and ``coverage`` targets), beside the in-loop priors
 (``prior-averaged``, ``prior-per-window``: :mod:`muas.prediction.priors`, fitted on
 other traffic); on the test windows we print the
-share of per-axis errors inside the nominal 68 % and 95 % intervals and the
+share of per-axis errors inside the nominal 68 % and 95 % intervals (a per-window
+model's with its own multipliers, the averaged RMSE(t)'s Gaussian) and the
 Gaussian negative log-likelihood per axis (lower is better), overall and per group.
 """
 
@@ -64,15 +65,23 @@ def split_flights(ids: list[str], seed: int = 0, pieces: bool = True) -> dict[st
     return {i: part[flight_of(i, pieces)] for i in ids}
 
 
-def scores(error: np.ndarray, spread: np.ndarray) -> dict[str, float]:
-    """Coverage (68 %, 95 %, 95 % at the last step) and mean Gaussian NLL per axis."""
+def scores(
+    error: np.ndarray, spread: np.ndarray, interval_z: np.ndarray | None = None
+) -> dict[str, float]:
+    """Coverage (68 %, 95 %, 95 % at the last step) and mean Gaussian NLL per axis.
+
+    ``interval_z`` (H, 2): the spread model's own 68 % and 95 % multipliers (its
+    standardised validation errors' quantiles); None: the Gaussian's."""
     s = np.maximum(spread, 1e-6)[..., None]
     z = np.abs(error) / s
     nll = 0.5 * np.log(2 * np.pi) + np.log(s) + 0.5 * z**2
+    z68, z95 = (Z68, Z95) if interval_z is None else (interval_z[:, 0], interval_z[:, 1])
+    z68 = np.broadcast_to(z68, spread.shape[1:])[None, :, None]
+    z95 = np.broadcast_to(z95, spread.shape[1:])[None, :, None]
     return {
-        "cov68": float((z <= Z68).mean()),
-        "cov95": float((z <= Z95).mean()),
-        "cov95_last": float((z[:, -1] <= Z95).mean()),
+        "cov68": float((z <= z68).mean()),
+        "cov95": float((z <= z95).mean()),
+        "cov95_last": float((z[:, -1] <= z95[:, -1]).mean()),
         "nll": float(nll.mean()),
         "spread_last_m": float(np.median(spread[:, -1])),
     }
@@ -112,15 +121,16 @@ def main() -> None:
         test_mean = predictor.forecast(test.history).mean
         error = test_mean - test.future
         averaged = np.broadcast_to(rmse_per_step(val_mean, val.future), error.shape[:2])
-        spreads = {"averaged": averaged}
+        spreads = {"averaged": (averaged, None)}
         # The in-loop priors (no model directory), fitted on other traffic.
         for kind in ("averaged", "per-window"):
             prior = physical_predictor(predictor.name, kind)  # type: ignore[arg-type]
-            spreads[f"prior-{kind}"] = prior.forecast(test.history).rmse
+            forecast = prior.forecast(test.history)
+            spreads[f"prior-{kind}"] = (forecast.rmse, forecast.interval_z)
         for target in ("rms", "coverage"):
             model = fit_spread(val.history, val.future, val_mean, target=target)  # type: ignore[arg-type]
-            spreads[f"per-window-{target}"] = model.spread(test.history)
-        for mode, spread in spreads.items():
+            spreads[f"per-window-{target}"] = (model.spread(test.history), model.interval_z)
+        for mode, (spread, interval_z) in spreads.items():
             for name in ["all", *sorted(set(group) - {"all"})]:
                 mask = np.ones(len(group), bool) if name == "all" else group == name
                 rows.append(
@@ -129,7 +139,7 @@ def main() -> None:
                         "spread": mode,
                         "group": name,
                         "windows": int(mask.sum()),
-                        **scores(error[mask], spread[mask]),
+                        **scores(error[mask], spread[mask], interval_z),
                     }
                 )
     frame = pd.DataFrame(rows)

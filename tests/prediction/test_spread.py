@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 
 from muas.errors import MuasInputError
+from muas.prediction.base import Forecast
 from muas.prediction.kinematic import ConstantVelocity
 from muas.prediction.priors import PRIOR_RMSE_M, physical_predictor
-from muas.prediction.spread import SPREAD_FEATURES, SpreadModel, WithSpread, fit_spread
+from muas.prediction.spread import (
+    INTERVAL_LEVELS,
+    SPREAD_FEATURES,
+    SpreadModel,
+    WithSpread,
+    fit_spread,
+)
 
 Z95 = 1.959963984540054
 
@@ -45,6 +52,39 @@ def test_spread_fitted_on_validation_holds_on_test_and_follows_each_window() -> 
     assert forecast.rmse[fast, -1] > 0.5 * speed[fast] / speed[slow] * forecast.rmse[slow, -1]
 
 
+def test_intervals_of_heavy_tailed_errors_hold_68_and_95_percent() -> None:
+    # Errors as real forecasts make them: most windows predicted well, one in ten (a turn
+    # that starts after the history) five times worse. A Gaussian of the right variance
+    # holds far more than 68 % inside ±1σ; the model's own multipliers hold the nominal.
+    rng = np.random.default_rng(5)
+    sets = []
+    for _ in range(2):
+        history, future, _ = _world(4000, rng)
+        wild = rng.random(len(history)) < 0.1
+        cv_mean = ConstantVelocity().forecast(history).mean
+        future = cv_mean + (future - cv_mean) * np.where(wild, 5.0, 1.0)[:, None, None]
+        sets.append((history, future, cv_mean))
+    (val_history, val_future, val_mean), (test_history, test_future, _) = sets
+    model = fit_spread(val_history, val_future, val_mean)
+    assert model.interval_z is not None
+    assert model.interval_z.shape == (20, len(INTERVAL_LEVELS))
+    forecast = WithSpread(ConstantVelocity(), model).forecast(test_history)
+    error = np.abs(forecast.mean - test_future)
+    inside = {
+        level: float((error <= forecast.half_width(level)[..., None]).mean())
+        for level in INTERVAL_LEVELS
+    }
+    assert 0.66 <= inside[0.68] <= 0.70
+    assert 0.94 <= inside[0.95] <= 0.96
+    gaussian = Forecast(forecast.mean, forecast.rmse)  # the same spread, Gaussian multipliers
+    assert float((error <= gaussian.half_width(0.68)[..., None]).mean()) > 0.75
+    # The 95 % multiplier is the Gaussian's where the fit rescaled the spread to 95 %.
+    np.testing.assert_allclose(model.interval_z[:, 1], Z95, rtol=1e-6)
+    assert np.all(model.interval_z[:, 0] < 0.9)
+    with pytest.raises(MuasInputError, match="interval level"):
+        forecast.half_width(1.0)
+
+
 def test_spread_is_positive_for_a_parked_aircraft_and_round_trips() -> None:
     rng = np.random.default_rng(1)
     history, future, _ = _world(500, rng)
@@ -57,6 +97,13 @@ def test_spread_is_positive_for_a_parked_aircraft_and_round_trips() -> None:
     again = SpreadModel.from_dict(model.to_dict())
     np.testing.assert_array_equal(again.spread(history), model.spread(history))
     assert again.target == "rms"
+    assert model.interval_z is not None
+    np.testing.assert_array_equal(again.interval_z, model.interval_z)  # type: ignore[arg-type]
+    # A model stored before the interval multipliers existed: Gaussian intervals.
+    older = {k: v for k, v in model.to_dict().items() if not k.startswith("interval")}
+    forecast = WithSpread(ConstantVelocity(), SpreadModel.from_dict(older)).forecast(history)
+    assert forecast.interval_z is None
+    np.testing.assert_allclose(forecast.half_width(0.95), Z95 * forecast.rmse)
 
 
 def test_spread_refuses_bad_input() -> None:
@@ -71,6 +118,10 @@ def test_spread_refuses_bad_input() -> None:
         SpreadModel.from_dict({**stored, "features": ["bias", "speed"]})
     with pytest.raises(ValueError, match="scale has shape"):
         SpreadModel.from_dict({**stored, "scale": [1.0]})
+    with pytest.raises(ValueError, match="interval multipliers have shape"):
+        SpreadModel.from_dict({**stored, "interval_z": [[1.0, 2.0]]})
+    with pytest.raises(ValueError, match="interval levels"):
+        SpreadModel.from_dict({**stored, "interval_levels": [0.5], "interval_z": [[1.0]] * 20})
 
 
 def test_per_window_prior_is_narrow_on_straight_flight_and_wide_in_a_turn() -> None:

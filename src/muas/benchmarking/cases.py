@@ -23,7 +23,9 @@ from muas.prediction.fusion import EkfLstmPredictor
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import TrainingPlan, train_settings
+from muas.prediction.priors import physical_predictor, prior_spread
 from muas.prediction.representation import TrackAligned
+from muas.prediction.spread import WithSpread
 from muas.prediction.training import train_network
 from muas.risk import TdcEstimator, TdcSettings
 from muas.types import FloatArray
@@ -148,6 +150,34 @@ def _forecast_case(model: str, n_aircraft: int) -> BenchCase:
 
     return BenchCase(
         f"prediction.{model}.forecast.{n_aircraft}", setup, repeats=50, quick_repeats=5
+    )
+
+
+def _per_window_case(model: str, n_aircraft: int) -> BenchCase:
+    """A forecast with each window's own spread (:class:`muas.prediction.spread.WithSpread`):
+    the physical models with their in-loop prior; ``lstm`` wrapped with ``ctr``'s prior
+    (a spread model costs the same whatever it was fitted to)."""
+
+    def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+        if model == "lstm":
+            predictor: Predictor = WithSpread(_predictors(quick)["lstm"], prior_spread("ctr"))
+        else:
+            predictor = physical_predictor(model, "per-window")
+        rng = np.random.default_rng(0)
+        history = np.cumsum(rng.normal([40, 5, 0], [5, 5, 1], (n_aircraft, 10, 3)), axis=1)
+        return (lambda: predictor.forecast(history)), {
+            "aircraft": n_aircraft,
+            "history": 10,
+            "horizon": 20,
+            "spread": "per-window",
+            "torch_threads": torch.get_num_threads(),
+        }
+
+    return BenchCase(
+        f"prediction.{model}.forecast-per-window.{n_aircraft}",
+        setup,
+        repeats=50,
+        quick_repeats=5,
     )
 
 
@@ -339,6 +369,7 @@ def all_cases() -> list[BenchCase]:
             for model in ("cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm")
             for n in (1, 100)
         ],
+        *[_per_window_case(model, n) for model in ("cv", "ctr", "ekf", "lstm") for n in (1, 100)],
         BenchCase(
             "prediction.lstm.train_epoch", _train_epoch, repeats=3, quick_repeats=1, warmup=1
         ),

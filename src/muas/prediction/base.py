@@ -12,6 +12,7 @@ there; before calibration it reports its own model-based spread.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from statistics import NormalDist
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -30,6 +31,25 @@ class Forecast:
     """Shape (n, H): expected per-axis RMS error at each step, metres."""
     covariance: FloatArray | None = None
     """Shape (n, H, 3, 3) where the predictor has one (EKF, EKF-LSTM), else ``None``."""
+    interval_levels: tuple[float, ...] = ()
+    """Central-interval levels (e.g. 0.68, 0.95) with their own multipliers of ``rmse`` in
+    ``interval_z``; other levels use the Gaussian's."""
+    interval_z: FloatArray | None = None
+    """Shape (H, len(interval_levels)): the per-axis interval at level p and step t is
+    ±interval_z[t, p]·rmse (a spread model's quantiles of its standardised validation
+    errors, which are heavier-tailed than a Gaussian's); None: Gaussian multipliers."""
+
+    def half_width(self, level: float) -> FloatArray:
+        """Half-width (n, H) of the per-axis central interval at ``level`` (in (0, 1)), m."""
+        if not 0.0 < level < 1.0:
+            raise MuasInputError(f"interval level must be in (0, 1), got {level}")
+        for index, known in enumerate(self.interval_levels):
+            if self.interval_z is not None and abs(known - level) < 1e-9:
+                result: FloatArray = self.rmse * self.interval_z[None, : self.rmse.shape[1], index]
+                return result
+        z = float(NormalDist().inv_cdf(0.5 + level / 2.0))
+        gaussian: FloatArray = self.rmse * z
+        return gaussian
 
 
 @runtime_checkable

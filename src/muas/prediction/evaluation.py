@@ -85,26 +85,29 @@ def interval_coverage(
     future: FloatArray,
     spread: str = "averaged",
 ) -> pd.DataFrame:
-    """Share of per-axis errors inside the nominal 68 % and 95 % intervals ±z·rmse(t).
+    """Share of per-axis errors inside the forecasts' nominal 68 % and 95 % intervals.
 
-    0.68 and 0.95 for calibrated Gaussian errors. ``nll`` is the mean Gaussian negative
-    log-likelihood of the per-axis errors (lower is better: it rewards a spread that is
-    right for each window, not only on average). ``spread`` labels the rows.
+    The intervals are :meth:`Forecast.half_width`: ±z·rmse(t) with the Gaussian z, or
+    with a per-window spread model's own multipliers (its standardised validation
+    errors' quantiles). 0.68 and 0.95 when calibrated. ``nll`` is the mean Gaussian
+    negative log-likelihood of the per-axis errors with σ = rmse (lower is better: it
+    rewards a spread that is right for each window, not only on average). ``spread``
+    labels the rows.
     """
     rows = []
     for name, predictor in predictors.items():
         forecast = predictor.forecast(history)
         error = np.abs(forecast.mean - future)
         sigma = np.maximum(forecast.rmse, 1e-9)[..., None]
-        z = error / sigma
-        nll = 0.5 * np.log(2 * np.pi) + np.log(sigma) + 0.5 * z**2
+        nll = 0.5 * np.log(2 * np.pi) + np.log(sigma) + 0.5 * (error / sigma) ** 2
+        inside = {level: error <= forecast.half_width(level)[..., None] for level in (0.68, 0.95)}
         rows.append(
             (
                 name,
                 spread,
-                float((z <= Z68).mean()),
-                float((z <= Z95).mean()),
-                float((z[:, -1] <= Z95).mean()),
+                float(inside[0.68].mean()),
+                float(inside[0.95].mean()),
+                float(inside[0.95][:, -1].mean()),
                 float(nll.mean()),
             )
         )

@@ -17,6 +17,14 @@ the validation errors (``target = "coverage"``, the default), since the errors
 are heavier-tailed than a Gaussian even after conditioning. The model is
 predictor-agnostic and costs one small matrix product per forecast.
 
+Intervals. Because of those tails a Gaussian of the right variance puts far more
+than 68 % of the errors inside ±1σ (77–91 % on real and encounter-model traffic).
+The fit therefore also stores, per step, the quantiles of the standardised
+validation errors |e|/σ at the levels of :data:`INTERVAL_LEVELS`
+(``interval_z``): the published 68 % interval is ±interval_z[t, 0.68]·σ (about
+0.6σ), the 95 % one ±1.96σ after the coverage rescale. The TDC cones and the
+planner use σ itself (the variance), not these quantiles.
+
 This is a post-hoc heteroscedastic model (a regression of the error variance on
 features of the input), chosen over a Gaussian-NLL head of the networks because
 it serves the physical predictors that fly in the loop without a model
@@ -40,6 +48,9 @@ vertical speed²; mean squared residual of a quadratic fit (noise and erratic
 motion). Speeds per predictor step (m/step), accelerations per step²."""
 
 SpreadTarget = Literal["rms", "coverage"]
+
+INTERVAL_LEVELS = (0.68, 0.95)
+"""The central-interval levels a fitted spread model carries its own multipliers for."""
 
 _Z95 = 1.959963984540054
 
@@ -115,6 +126,10 @@ class SpreadModel:
     on clean histories meets noisy ones, slow aircraft meet airliners)."""
     high: FloatArray | None = None
     """Shape (K,): the largest regressors seen in the fit."""
+    interval_z: FloatArray | None = None
+    """Shape (H, len(:data:`INTERVAL_LEVELS`)): per step, the multiplier of the spread
+    whose ± interval held that share of the standardised validation errors (their
+    empirical quantiles; a Gaussian's would be 0.994 and 1.960). None: Gaussian ones."""
 
     @property
     def horizon(self) -> int:
@@ -138,6 +153,8 @@ class SpreadModel:
             "target": self.target,
             "low": None if self.low is None else self.low.tolist(),
             "high": None if self.high is None else self.high.tolist(),
+            "interval_levels": list(INTERVAL_LEVELS),
+            "interval_z": None if self.interval_z is None else self.interval_z.tolist(),
         }
 
     @classmethod
@@ -170,7 +187,17 @@ class SpreadModel:
         for bound in bounds:
             if bound is not None and bound.shape != (coefficients.shape[1],):
                 raise ValueError(f"spread bounds have shape {bound.shape}")
-        return cls(coefficients, scale, target, bounds[0], bounds[1])
+        interval_z = None
+        if data.get("interval_z") is not None:  # older models have none: Gaussian intervals
+            if [float(v) for v in data.get("interval_levels", [])] != list(INTERVAL_LEVELS):
+                raise ValueError(
+                    f"spread interval levels {data.get('interval_levels')} are not "
+                    f"{list(INTERVAL_LEVELS)}"
+                )
+            interval_z = np.asarray(data["interval_z"], dtype=float)
+            if interval_z.shape != (coefficients.shape[0], len(INTERVAL_LEVELS)):
+                raise ValueError(f"spread interval multipliers have shape {interval_z.shape}")
+        return cls(coefficients, scale, target, bounds[0], bounds[1], interval_z)
 
 
 def _fit_log_linear(
@@ -246,12 +273,25 @@ def fit_spread(
     low, high = regressors.min(axis=0), regressors.max(axis=0)
     theta = _fit_log_linear(regressors, squared)
     model = SpreadModel(theta, np.ones(horizon), "rms", low, high)
-    if target == "rms":
-        return model
-    spread = model.spread(history)
+    scale = np.ones(horizon)
+    if target == "coverage":
+        quantile = _standardised_quantiles(model.spread(history), error, (0.95,))[:, 0]
+        scale = quantile / _Z95
+    model = SpreadModel(theta, scale, target, low, high)
+    interval_z = _standardised_quantiles(model.spread(history), error, INTERVAL_LEVELS)
+    return SpreadModel(theta, scale, target, low, high, interval_z)
+
+
+def _standardised_quantiles(
+    spread: FloatArray, error: FloatArray, levels: tuple[float, ...]
+) -> FloatArray:
+    """Per step, the quantiles (H, len(levels)) of |error| / spread over windows and axes:
+    the multipliers whose ± intervals held those shares of the errors."""
+    horizon = spread.shape[1]
     standardised = np.abs(error) / np.maximum(spread, 1e-9)[..., None]  # (n, H, 3)
-    quantile = np.quantile(standardised.transpose(1, 0, 2).reshape(horizon, -1), 0.95, axis=1)
-    return SpreadModel(theta, quantile / _Z95, "coverage", low, high)
+    flat = standardised.transpose(1, 0, 2).reshape(horizon, -1)
+    result: FloatArray = np.quantile(flat, levels, axis=1).T
+    return result
 
 
 @dataclass(frozen=True)
@@ -282,4 +322,12 @@ class WithSpread:
         windows = np.asarray(history, dtype=float)
         windows = (windows[None] if windows.ndim == 2 else windows)[:, -self.inner.history :]
         rmse = self.model.spread(windows)[:, : raw.rmse.shape[1]]
-        return Forecast(mean=raw.mean, rmse=rmse, covariance=raw.covariance)
+        if self.model.interval_z is None:
+            return Forecast(mean=raw.mean, rmse=rmse, covariance=raw.covariance)
+        return Forecast(
+            mean=raw.mean,
+            rmse=rmse,
+            covariance=raw.covariance,
+            interval_levels=INTERVAL_LEVELS,
+            interval_z=self.model.interval_z[: raw.rmse.shape[1]],
+        )
