@@ -1,20 +1,26 @@
-"""Fly none and risk-mpc with one loop setting changed (the Python API, no CLI flag).
+"""Fly none and risk-mpc with loop settings changed (the Python API, no CLI flag).
 
     python benchmarks/campaign_variant.py OUT SUITE N SPREAD SEPARATION [JOBS]
+        [--min-margin M] [--plan-separation M] [--threshold P] [--joint-steps K]
 
 SUITE is ``encounter-model`` or ``nuisance``; N encounters at σ = 2 m, seed 0,
 ``--trials 1000``, the shipped default encounter model; SPREAD ``averaged`` or
 ``per-window`` (``SimulationSettings.prior_spread``); SEPARATION ``none`` (the
 monitor's D_s = 40 m) or risk-mpc's D_s in metres
-(``SimulationSettings.risk_mpc_separation_m``). Writes the same folder as
-``muas campaign`` (daa.md, runs.parquet, ...). With ``none`` and ``averaged`` it
-flies exactly what ``muas campaign --suite SUITE --encounters N --noise 2
---methods none,risk-mpc`` flies.
+(``SimulationSettings.risk_mpc_separation_m``). The options change risk-mpc's
+plan margin floor (``RiskMpcSettings.min_margin_m``), the separation its plan
+keeps (``plan_separation_m``), its alert filter's on-threshold (the
+off-threshold is half of it) and the TDC's joint steps k (every method's: the
+look-ahead of P_total). Writes the same folder as ``muas campaign`` (daa.md,
+runs.parquet, ...). With ``none`` and ``averaged`` and no option it flies
+exactly what ``muas campaign --suite SUITE --encounters N --noise 2 --methods
+none,risk-mpc`` flies.
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
+from dataclasses import replace
 from pathlib import Path
 
 from muas.cli.simulation_commands import write_campaign_outputs
@@ -25,25 +31,51 @@ from muas.simulation.wiring import SimulationSettings, with_tdc
 
 
 def main() -> None:
-    out, suite, n, spread, separation = sys.argv[1:6]
-    jobs = int(sys.argv[6]) if len(sys.argv) > 6 else 2
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", type=Path)
+    parser.add_argument("suite")
+    parser.add_argument("encounters", type=int)
+    parser.add_argument("spread")
+    parser.add_argument("separation")
+    parser.add_argument("jobs", type=int, nargs="?", default=2)
+    parser.add_argument("--min-margin", type=float)
+    parser.add_argument("--plan-separation", type=float)
+    parser.add_argument("--threshold", type=float)
+    parser.add_argument("--joint-steps", type=int)
+    args = parser.parse_args()
     simulation = SimulationSettings(
-        prior_spread=check_spread_kind(spread),
-        risk_mpc_separation_m=None if separation == "none" else float(separation),
+        prior_spread=check_spread_kind(args.spread),
+        risk_mpc_separation_m=None if args.separation == "none" else float(args.separation),
     )
+    risk = simulation.risk_mpc
+    if args.min_margin is not None:
+        risk = replace(risk, min_margin_m=args.min_margin)
+    if args.plan_separation is not None:
+        risk = replace(risk, plan_separation_m=args.plan_separation)
+    simulation = replace(simulation, risk_mpc=risk)
+    if args.threshold is not None:
+        alert = replace(
+            simulation.risk_mpc_alert,
+            on_threshold=args.threshold,
+            off_threshold=args.threshold / 2,
+        )
+        simulation = replace(simulation, risk_mpc_alert=alert)
+    tdc: dict[str, int] = {"trials": 1000}
+    if args.joint_steps is not None:
+        tdc["joint_steps"] = args.joint_steps
     settings = CampaignSettings(
-        encounters=int(n),
+        encounters=args.encounters,
         noise_levels=(2.0,),
         methods=("none", "risk-mpc"),
         seed=0,
-        simulation=with_tdc(simulation, trials=1000),
-        suite=traffic_suite(suite, None),
+        simulation=with_tdc(simulation, **tdc),
+        suite=traffic_suite(args.suite, None),
         risk_ratios=True,
     )
-    prepare_folder(settings, Path(out))
-    runs = run_campaign(settings, Path(out), None, "local", jobs)
-    write_campaign_outputs(runs, Path(out), settings, ())
-    print("wrote", out)
+    prepare_folder(settings, args.out)
+    runs = run_campaign(settings, args.out, None, "local", args.jobs)
+    write_campaign_outputs(runs, args.out, settings, ())
+    print("wrote", args.out)
 
 
 if __name__ == "__main__":  # the campaign's spawned workers import this module

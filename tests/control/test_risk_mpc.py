@@ -139,3 +139,35 @@ def test_settings_are_checked() -> None:
         RiskMpcSettings(plan_delta=0.7)
     with pytest.raises(MuasInputError, match="head_on_deg"):
         RiskMpcSettings(head_on_deg=95.0)
+
+
+def _planned_miss(settings: RiskMpcSettings) -> float:
+    """Closest distance of the strategic plan to a narrow (1 m spread) crossing forecast
+    (the intruder meets the UAV's path 20 s ahead: time enough to reach the separation)."""
+    model = DEFAULT
+    controller = RiskMpcController(model, "osqp", risk=settings)
+    state = np.array([0.0, 0.0, 300.0, 20.0, 0.0, 0.0])
+    reference = _reference(state[:3], state[3:], model.dt_s, model.horizon)
+    offsets = np.arange(21) * 1.0
+    intruder = np.array([400.0, -1000.0, 300.0]) + offsets[:, None] * np.array([0.0, 50.0, 0.0])
+    forecast = IntruderForecast(
+        0.0, 1.0, intruder, np.ones(21), _reference(state[:3], state[3:], 1.0, 20)
+    )
+    near = intruder[0] + np.arange(model.horizon + 1)[:, None] * model.dt_s * np.array([0, 50, 0])
+    controller.solve(
+        ControlProblem(state, reference, near, np.eye(3) * 0.01, True, forecast=forecast)
+    )
+    plan = controller._plan
+    assert plan is not None
+    return float(np.min(np.linalg.norm(plan[:, :3] - intruder, axis=1)))
+
+
+def test_the_margin_floor_widens_a_plan_around_a_narrow_forecast() -> None:
+    # With a 1 m spread the chance-constraint margin is ≈ 1.6 m: the plan aims at the plan
+    # separation itself; a 40 m floor keeps it 40 m farther off.
+    bare = _planned_miss(RiskMpcSettings())
+    floored = _planned_miss(RiskMpcSettings(min_margin_m=40.0))
+    assert bare >= 155.0
+    assert floored >= bare + 35.0
+    with pytest.raises(MuasInputError, match="min_margin_m"):
+        RiskMpcSettings(min_margin_m=80.0)

@@ -10,10 +10,10 @@ what the loop predicts, in two layers:
    estimate); the separation row at step k is a chance constraint whose margin
    grows with the forecast's spread: ‖p_A,k − p_B,k‖ ≥ d_plan + z_(1−δ)·σ_k, with
    σ_k the forecast's RMSE(t) (per axis), d_plan = ``plan_separation_m`` and δ =
-   ``plan_delta`` (the margin capped at ``max_margin_m``). The cost is the
-   UAV model's tracking cost to its nominal path, so the plan leaves the path
-   only as far and as long as the forecast requires, with horizontal and
-   vertical freedom within the preset's limits.
+   ``plan_delta`` (the margin kept within [``min_margin_m``, ``max_margin_m``]).
+   The cost is the UAV model's tracking cost to its nominal path, so the plan
+   leaves the path only as far and as long as the forecast requires, with
+   horizontal and vertical freedom within the preset's limits.
 2. **Tactical control** (every 0.1 s): VO-MPC over its 2 s horizon tracking the
    strategic plan instead of the nominal path, with the tracker's short-term
    intruder prediction, d_min and the Lemma-1 VO row — what the measured best
@@ -68,6 +68,11 @@ class RiskMpcSettings:
     """Cap on the chance-constraint margin, m: a forecast spread of hundreds of metres
     20 s ahead would otherwise push the plan far off its path for an event that the
     next forecasts (1 s later, nearer and tighter) will resolve."""
+    min_margin_m: float = 0.0
+    """Floor on the chance-constraint margin, m: a narrow per-window spread (tens of metres
+    for a straight-flying intruder) would otherwise leave the plan no room for what the
+    tracking layer and the intruder's next manoeuvre take from it (plans aimed at 160 m
+    ended at 136–151 m with the per-window spread). 0: the margin is z·σ alone."""
     keep_side_m: float = 75.0
     """When the forecast already passes the intruder this far off the UAV's path at the
     closest approach (horizontally, m), the plan keeps that side (widens the miss) instead
@@ -97,6 +102,10 @@ class RiskMpcSettings:
             raise MuasInputError(f"risk-mpc keep_side_m must be >= 0, got {self.keep_side_m}")
         if not self.max_margin_m >= 0:
             raise MuasInputError(f"risk-mpc max_margin_m must be >= 0, got {self.max_margin_m}")
+        if not 0 <= self.min_margin_m <= self.max_margin_m:
+            raise MuasInputError(
+                f"risk-mpc min_margin_m must be in [0, max_margin_m], got {self.min_margin_m}"
+            )
 
 
 def _interpolate(times: FloatArray, values: FloatArray, query: FloatArray) -> FloatArray:
@@ -254,7 +263,9 @@ class RiskMpcController:
         intruder = intruder + (problem.intruder_positions[0] - intruder[0])
         spread = np.interp(query, offsets, forecast.spread_m)
         extra = max(self.risk.plan_separation_m - self.settings.d_min_m, 0.0)
-        margin = extra + np.minimum(self._z * spread[1:], self.risk.max_margin_m)
+        margin = extra + np.clip(
+            self._z * spread[1:], self.risk.min_margin_m, self.risk.max_margin_m
+        )
         reference = forecast.reference
         planner = self._planner(step, h)
         if self._plan is None or self._plan_times is None:

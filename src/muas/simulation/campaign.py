@@ -133,6 +133,8 @@ class CampaignSettings:
             # With faults it stays, so a faulted folder flown before frozen repeats were set
             # aside (they were fused) does not resume with runs that set them aside.
             monitor.pop("repeat_motion_m")
+        if data["simulation"]["risk_mpc"].get("min_margin_m") == 0.0:
+            data["simulation"]["risk_mpc"].pop("min_margin_m")
         if data["simulation"].get("prior_spread") == "averaged":
             data["simulation"].pop("prior_spread")
         if data["simulation"].get("risk_mpc_separation_m", 0) is None:
