@@ -27,7 +27,7 @@ from muas.simulation.provenance import (
     check_intruders_unseen,
     table_fingerprints,
 )
-from muas.simulation.suites import TrafficSuiteSettings
+from muas.simulation.suites import TrafficDraw, TrafficSampler, TrafficSuiteSettings
 from muas.simulation.wiring import with_tdc
 
 # Short encounters and fewer Monte Carlo trials keep these tests to seconds.
@@ -367,3 +367,22 @@ def test_the_default_intruders_are_not_a_default_training_set() -> None:
 
     source = inspect.getsource(simulation_commands._intruder_dataset)
     assert "seed + DEFAULT_INTRUDER_SEED_OFFSET" in source
+
+
+def test_an_encounter_model_run_is_drawn_by_its_worker_as_the_parent_would_draw_it() -> None:
+    settings = _settings(encounters=2, suite=SHORT_TRAFFIC, methods=("none",))
+    tasks = make_tasks(settings, None)
+    # The runs carry their draw, not the encounter: nothing drawn for runs already done.
+    assert all(isinstance(task.encounter, TrafficDraw) for task in tasks)
+    assert [task.key[0] for task in tasks] == ["E00000", "E00001"]
+    eager = TrafficSampler(SHORT_TRAFFIC).draw(1, settings.seed)
+    lazy = tasks[1].drawn()
+    assert lazy.name == eager.name
+    np.testing.assert_array_equal(lazy.intruder_positions, eager.intruder_positions)
+    assert lazy.geometry == eager.geometry
+    row = run_task(tasks[1])
+    assert row["error"] is None
+    assert row["geometry_miss_m"] == eager.geometry["miss_m"]
+    assert _rows(pd.DataFrame([row])).equals(
+        _rows(pd.DataFrame([run_task(replace(tasks[1], encounter=eager))]))
+    )

@@ -42,7 +42,7 @@ from muas.simulation.methods import Method, in_loop_predictor, parse_method, res
 from muas.simulation.metrics import WELL_CLEAR_NAMES, WellClear
 from muas.simulation.run import simulate, surveillance
 from muas.simulation.sensors import Sensor, WhiteSensor
-from muas.simulation.suites import TrafficSampler, TrafficSuiteSettings
+from muas.simulation.suites import TrafficDraw, TrafficSampler, TrafficSuiteSettings
 from muas.simulation.wiring import SimulationSettings
 
 log = logging.getLogger(__name__)
@@ -149,7 +149,8 @@ class CampaignSettings:
 class Task:
     """One run of a campaign."""
 
-    encounter: Encounter
+    encounter: Encounter | TrafficDraw
+    """The encounter, or (encounter-model suites) how the worker draws it."""
     index: int
     noise_sigma_m: float
     method: Method
@@ -167,6 +168,12 @@ class Task:
     def key(self) -> tuple[str, float, str]:
         return (self.encounter.name, self.noise_sigma_m, self.method.name)
 
+    def drawn(self) -> Encounter:
+        """The encounter itself (drawn here where the task carries a draw)."""
+        if isinstance(self.encounter, TrafficDraw):
+            return self.encounter.encounter()
+        return self.encounter
+
 
 def run_seed(seed: int, index: int, noise_sigma_m: float) -> int:
     """The seed of every method's run of encounter ``index`` at a noise level."""
@@ -174,27 +181,39 @@ def run_seed(seed: int, index: int, noise_sigma_m: float) -> int:
     return int(sequence.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
 
 
-def _task_row(task: Task) -> dict[str, Any]:
-    """What identifies a run in its row: the encounter, its geometry, noise, method, seed."""
+def _task_row(task: Task, encounter: Encounter | None = None) -> dict[str, Any]:
+    """What identifies a run in its row: the encounter, its geometry, noise, method, seed.
+
+    ``encounter``: the task's, already drawn (else drawn here)."""
+    if encounter is None:
+        try:
+            encounter = task.drawn()
+        except Exception:  # the draw itself failed: the row names the run without geometry
+            encounter = None
+    geometry = {} if encounter is None else encounter.geometry
     return {
         "encounter": task.encounter.name,
         "index": task.index,
-        "kind": task.encounter.kind,
+        "kind": None if encounter is None else encounter.kind,
         "noise": task.noise_sigma_m,
         "method": task.method.name,
         "predictor": task.method.predictor,
         "seed": task.seed,
-        **{f"geometry_{k}": v for k, v in task.encounter.geometry.items()},
+        **{f"geometry_{k}": v for k, v in geometry.items()},
     }
 
 
 def run_task(task: Task) -> dict[str, Any]:
     """Fly one task; any exception becomes a failed row, never a crash."""
-    row = _task_row(task)
+    try:
+        encounter = task.drawn()
+    except Exception as error:  # recorded like a failed run (a draw that cannot place)
+        return {**_task_row(task), "error": f"{type(error).__name__}: {error}"}
+    row = _task_row(task, encounter)
     try:
         predictor = in_loop_predictor(task.method, task.model_dir, task.settings.prior_spread)
         record = simulate(
-            task.encounter,
+            encounter,
             task.method,
             predictor,
             task.noise_sigma_m,
@@ -210,15 +229,15 @@ def run_task(task: Task) -> dict[str, Any]:
         log.debug("run %s failed:\n%s", task.key, traceback.format_exc())
         row["error"] = f"{type(error).__name__}: {error}"
         if task.faults is not None:
-            row.update(_planned_fault(task))
+            row.update(_planned_fault(task, encounter))
     return row
 
 
-def _planned_fault(task: Task) -> dict[str, Any]:
+def _planned_fault(task: Task, encounter: Encounter) -> dict[str, Any]:
     """The fault a failed run had drawn (a failed run still counts in its fault's row)."""
     try:
         fault = surveillance(
-            task.encounter, task.noise_sigma_m, task.seed, task.sensor, task.faults
+            encounter, task.noise_sigma_m, task.seed, task.sensor, task.faults
         ).fault
     except Exception:  # the failure was here: no fault to report
         return {}
@@ -230,13 +249,22 @@ def _planned_fault(task: Task) -> dict[str, Any]:
 
 
 def make_tasks(settings: CampaignSettings, dataset: TrajectoryTable | None) -> list[Task]:
-    """Every run of the campaign, in a fixed order."""
-    sampler: EncounterSampler | TrafficSampler
+    """Every run of the campaign, in a fixed order.
+
+    An encounter-model suite's runs carry a :class:`TrafficDraw` (drawn by the worker
+    that flies it); the default suite's, the encounter (drawn here from the dataset)."""
+    encounters: list[Encounter | TrafficDraw]
     if isinstance(settings.suite, TrafficSuiteSettings):
-        sampler = TrafficSampler(settings.suite, 0.1, settings.preset)
+        # A bad model or layer, or a suite that cannot place an intruder, fails here (one
+        # clear error before any run) rather than in every worker.
+        TrafficSampler(settings.suite, 0.1, settings.preset).draw(0, settings.seed)
+        encounters = [
+            TrafficDraw(settings.suite, i, settings.seed, 0.1, settings.preset)
+            for i in range(settings.encounters)
+        ]
     else:
         sampler = EncounterSampler(0.1, settings.suite, dataset, settings.preset)
-    encounters = [sampler.draw(i, settings.seed) for i in range(settings.encounters)]
+        encounters = [sampler.draw(i, settings.seed) for i in range(settings.encounters)]
     methods = [resolve_method(parse_method(m), settings.model_dir) for m in settings.methods]
     return [
         Task(

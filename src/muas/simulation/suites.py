@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -234,14 +235,51 @@ class TrafficSampler:
             "altitude_layer": float(track.altitude_layer),
         }
         return Encounter(
-            f"E{index:05d}", own_p, own_v, placed, dt, self.preset, self.model.name, geometry
+            encounter_name(index), own_p, own_v, placed, dt, self.preset, self.model.name, geometry
         )
+
+
+def encounter_name(index: int) -> str:
+    """The name of encounter ``index`` of an encounter-model suite."""
+    return f"E{index:05d}"
+
+
+@lru_cache(maxsize=8)
+def _sampler(settings: TrafficSuiteSettings, dt_s: float, preset: str) -> TrafficSampler:
+    # One per process and suite: loading the encounter model is the costly part.
+    return TrafficSampler(settings, dt_s, preset)
+
+
+@dataclass(frozen=True)
+class TrafficDraw:
+    """Encounter ``index`` of an encounter-model suite, drawn where it is flown.
+
+    A campaign's runs carry this instead of the encounter: the worker draws it
+    (:meth:`encounter`), so preparing 10⁵ encounters is not an hour of the parent's
+    one core before the first run, the draws run in parallel, and a resumed campaign
+    draws only the encounters it still has to fly. The draw is the same
+    :meth:`TrafficSampler.draw`, so the encounter is the one the parent would have
+    drawn."""
+
+    settings: TrafficSuiteSettings
+    index: int
+    seed: int
+    dt_s: float = 0.1
+    preset: str = "default"
+
+    @property
+    def name(self) -> str:
+        return encounter_name(self.index)
+
+    def encounter(self) -> Encounter:
+        return _sampler(self.settings, self.dt_s, self.preset).draw(self.index, self.seed)
 
 
 __all__ = [
     "DEFAULT_ENCOUNTER_MODEL",
     "SUITE_NAMES",
     "SuiteName",
+    "TrafficDraw",
     "TrafficSampler",
     "TrafficSuiteSettings",
     "check_suite_name",
