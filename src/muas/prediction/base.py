@@ -81,6 +81,29 @@ class Predictor(Protocol):
         ...
 
 
+class Wrapper:
+    """Base of predictors that wrap another (``inner``): name, history, horizon and step
+    are the inner predictor's; a subclass changes only what ``forecast`` returns."""
+
+    inner: Predictor
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    @property
+    def history(self) -> int:
+        return self.inner.history
+
+    @property
+    def horizon(self) -> int:
+        return self.inner.horizon
+
+    @property
+    def step_s(self) -> float:
+        return self.inner.step_s
+
+
 def check_history(history: FloatArray, length: int, name: str) -> FloatArray:
     """Validate a batch of history windows; returns it as float64 (n, L, 3).
 

@@ -6,33 +6,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from muas.prediction.base import Forecast, Predictor, rmse_per_step
+from muas.prediction.base import Forecast, Predictor, Wrapper, rmse_per_step
 from muas.types import FloatArray
 
 
 @dataclass(frozen=True)
-class Calibrated:
+class Calibrated(Wrapper):
     """``inner``'s forecasts with the RMSE(t) measured on validation windows."""
 
     inner: Predictor
     step_rmse: FloatArray
     """Shape (H,): per-axis validation RMSE at each step, metres."""
-
-    @property
-    def name(self) -> str:
-        return self.inner.name
-
-    @property
-    def history(self) -> int:
-        return self.inner.history
-
-    @property
-    def horizon(self) -> int:
-        return self.inner.horizon
-
-    @property
-    def step_s(self) -> float:
-        return self.inner.step_s
 
     def forecast(self, history: FloatArray) -> Forecast:
         raw = self.inner.forecast(history)

@@ -39,7 +39,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from muas.prediction.base import Forecast, Predictor
+from muas.prediction.base import Forecast, Predictor, Wrapper
 from muas.types import FloatArray
 
 SPREAD_FEATURES = ("bias", "speed", "acceleration", "climb", "residual")
@@ -295,27 +295,11 @@ def _standardised_quantiles(
 
 
 @dataclass(frozen=True)
-class WithSpread:
+class WithSpread(Wrapper):
     """``inner``'s forecasts with the per-window spread of ``model`` as their ``rmse``."""
 
     inner: Predictor
     model: SpreadModel
-
-    @property
-    def name(self) -> str:
-        return self.inner.name
-
-    @property
-    def history(self) -> int:
-        return self.inner.history
-
-    @property
-    def horizon(self) -> int:
-        return self.inner.horizon
-
-    @property
-    def step_s(self) -> float:
-        return self.inner.step_s
 
     def forecast(self, history: FloatArray) -> Forecast:
         raw = self.inner.forecast(history)  # checks the history, and raises on a bad one

@@ -32,7 +32,7 @@ from typing import Literal
 import numpy as np
 
 from muas.errors import MuasInputError
-from muas.prediction.base import Forecast, Predictor
+from muas.prediction.base import Forecast, Predictor, Wrapper
 from muas.safety.tracking import CHI2_GATE_3DOF
 from muas.simulation.sensors import IntruderReports
 from muas.types import FloatArray
@@ -184,29 +184,13 @@ def apply_fault(fault: Fault | None, reports: IntruderReports, t: FloatArray) ->
     return replace(reports, position=position, delivered=delivered)
 
 
-class FailingPredictor:
+class FailingPredictor(Wrapper):
     """A predictor whose forecasts are NaN while ``failing`` is set (the run sets it)."""
 
     def __init__(self, predictor: Predictor) -> None:
         self.inner = predictor
         self.failing = False
         """Return NaN forecasts now."""
-
-    @property
-    def name(self) -> str:
-        return self.inner.name
-
-    @property
-    def history(self) -> int:
-        return self.inner.history
-
-    @property
-    def horizon(self) -> int:
-        return self.inner.horizon
-
-    @property
-    def step_s(self) -> float:
-        return self.inner.step_s
 
     def forecast(self, history: FloatArray) -> Forecast:
         result = self.inner.forecast(history)
