@@ -15,6 +15,7 @@ states as a batch.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -27,10 +28,14 @@ MEASUREMENT = np.hstack([np.eye(3), np.zeros((3, 6))])
 """H = [I3, 0]: positions are measured."""
 
 
+@lru_cache(maxsize=256)
 def ca_transition(dt_s: float) -> FloatArray:
-    """Constant-acceleration transition F (9, 9) for a step of ``dt_s`` seconds."""
+    """Constant-acceleration transition F (9, 9) for a step of ``dt_s`` seconds (read-only:
+    cached per step, since the tracker asks for the same few steps every control period)."""
     block = np.array([[1.0, dt_s, 0.5 * dt_s**2], [0.0, 1.0, dt_s], [0.0, 0.0, 1.0]])
-    return np.kron(block, np.eye(3))
+    result: FloatArray = np.kron(block, np.eye(3))
+    result.flags.writeable = False
+    return result
 
 
 def kf_predict(
