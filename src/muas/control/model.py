@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -135,11 +136,15 @@ def uav_preset(name: str) -> UavModel:
     return PRESETS[name]
 
 
+@lru_cache(maxsize=64)
 def transition(dt_s: float) -> tuple[FloatArray, FloatArray]:
-    """Exact discretisation of the double integrator: x⁺ = A x + B a."""
+    """Exact discretisation of the double integrator: x⁺ = A x + B a (read-only arrays,
+    cached per step: the plant asks for them every control period)."""
     a = np.eye(STATE_SIZE)
     a[:3, 3:] = dt_s * np.eye(3)
     b = np.vstack([0.5 * dt_s**2 * np.eye(3), dt_s * np.eye(3)])
+    a.flags.writeable = False
+    b.flags.writeable = False
     return a, b
 
 
