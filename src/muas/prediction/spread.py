@@ -21,8 +21,8 @@ Intervals. Because of those tails a Gaussian of the right variance puts far more
 than 68 % of the errors inside ±1σ (77–91 % on real and encounter-model traffic).
 The fit therefore also stores, per step, the quantiles of the standardised
 validation errors |e|/σ at the levels of :data:`INTERVAL_LEVELS`
-(``interval_z``): the published 68 % interval is ±interval_z[t, 0.68]·σ (about
-0.6σ), the 95 % one ±1.96σ after the coverage rescale. The TDC cones and the
+(``interval_z``): the published 68 % interval is ±interval_z[t, 0.68]·σ (0.3σ to
+1σ, by predictor and step), the 95 % one ±1.96σ after the coverage rescale. The TDC cones and the
 planner use σ itself (the variance), not these quantiles.
 
 This is a post-hoc heteroscedastic model (a regression of the error variance on

@@ -23,9 +23,10 @@ restarted from them (re-initiation from a straight-line fit through the rejected
 measurements: a gate must not lock a manoeuvring aircraft out for ever, and the
 old velocity is not trusted: an outlier the gate let through may have spoiled it).
 A report that repeats the previous one exactly while the track moves (a frozen
-transponder or decoder) is treated as missing (``repeat_motion_m``): on 4 281
-faulted encounter-model encounters, fusing such repeats made frozen reports the
-costliest fault (NMAC 3.7 % with ``risk-mpc`` against 0.6 % without a fault).
+transponder or decoder) is treated as missing (``repeat_motion_m``): fusing such
+repeats made frozen reports the costliest fault of 5 000 faulted encounter-model
+encounters (NMAC 3.4 % with ``risk-mpc`` against 0.6 % without a fault); set aside,
+4.2 % → 0.6 % on 500 encounters with a frozen fault (docs/evaluation.md).
 """
 
 from __future__ import annotations
