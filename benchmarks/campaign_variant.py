@@ -2,6 +2,7 @@
 
     python benchmarks/campaign_variant.py OUT SUITE N SPREAD SEPARATION [JOBS]
         [--min-margin M] [--plan-separation M] [--threshold P] [--joint-steps K]
+        [--sensor white|adsb]
 
 SUITE is ``encounter-model`` or ``nuisance``; N encounters at σ = 2 m, seed 0,
 ``--trials 1000``, the shipped default encounter model; SPREAD ``averaged`` or
@@ -11,10 +12,10 @@ monitor's D_s = 40 m) or risk-mpc's D_s in metres
 plan margin floor (``RiskMpcSettings.min_margin_m``), the separation its plan
 keeps (``plan_separation_m``), its alert filter's on-threshold (the
 off-threshold is half of it) and the TDC's joint steps k (every method's: the
-look-ahead of P_total). Writes the same folder as ``muas campaign`` (daa.md,
-runs.parquet, ...). With ``none`` and ``averaged`` and no option it flies
-exactly what ``muas campaign --suite SUITE --encounters N --noise 2 --methods
-none,risk-mpc`` flies.
+look-ahead of P_total); ``--sensor`` is ``muas campaign --sensor``. Writes the
+same folder as ``muas campaign`` (daa.md, runs.parquet, ...). With ``none`` and
+``averaged`` and no option it flies exactly what ``muas campaign --suite SUITE
+--encounters N --noise 2 --methods none,risk-mpc`` flies.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 from muas.cli.simulation_commands import write_campaign_outputs
 from muas.prediction.priors import check_spread_kind
 from muas.simulation.campaign import CampaignSettings, prepare_folder, run_campaign
+from muas.simulation.sensors import sensor_from_name
 from muas.simulation.suites import traffic_suite
 from muas.simulation.wiring import SimulationSettings, with_tdc
 
@@ -42,6 +44,7 @@ def main() -> None:
     parser.add_argument("--plan-separation", type=float)
     parser.add_argument("--threshold", type=float)
     parser.add_argument("--joint-steps", type=int)
+    parser.add_argument("--sensor", default="white")
     args = parser.parse_args()
     simulation = SimulationSettings(
         prior_spread=check_spread_kind(args.spread),
@@ -71,6 +74,7 @@ def main() -> None:
         simulation=with_tdc(simulation, **tdc),
         suite=traffic_suite(args.suite, None),
         risk_ratios=True,
+        sensor=sensor_from_name(args.sensor),
     )
     prepare_folder(settings, args.out)
     runs = run_campaign(settings, args.out, None, "local", args.jobs)
