@@ -135,9 +135,19 @@ def _predictors(quick: bool) -> dict[str, Predictor]:
     }
 
 
-def _forecast_case(model: str, n_aircraft: int) -> BenchCase:
+def _forecast_case(model: str, n_aircraft: int, per_window: bool = False) -> BenchCase:
+    """One forecast of ``n_aircraft`` windows; ``per_window``: with each window's own spread
+    (:class:`muas.prediction.spread.WithSpread`): the physical models with their in-loop
+    prior, ``lstm`` wrapped with ``ctr``'s prior (a spread model costs the same whatever it
+    was fitted to)."""
+
     def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
-        predictor = _predictors(quick)[model]
+        predictor: Predictor = _predictors(quick)[model]
+        if per_window:
+            if model == "lstm":
+                predictor = WithSpread(predictor, prior_spread("ctr"))
+            else:
+                predictor = physical_predictor(model, "per-window")
         rng = np.random.default_rng(0)
         history = np.cumsum(rng.normal([40, 5, 0], [5, 5, 1], (n_aircraft, 10, 3)), axis=1)
         return (lambda: predictor.forecast(history)), {
@@ -145,40 +155,12 @@ def _forecast_case(model: str, n_aircraft: int) -> BenchCase:
             "history": 10,
             "horizon": 20,
             "preset": "default",
+            **({"spread": "per-window"} if per_window else {}),
             "torch_threads": torch.get_num_threads(),
         }
 
-    return BenchCase(
-        f"prediction.{model}.forecast.{n_aircraft}", setup, repeats=50, quick_repeats=5
-    )
-
-
-def _per_window_case(model: str, n_aircraft: int) -> BenchCase:
-    """A forecast with each window's own spread (:class:`muas.prediction.spread.WithSpread`):
-    the physical models with their in-loop prior; ``lstm`` wrapped with ``ctr``'s prior
-    (a spread model costs the same whatever it was fitted to)."""
-
-    def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
-        if model == "lstm":
-            predictor: Predictor = WithSpread(_predictors(quick)["lstm"], prior_spread("ctr"))
-        else:
-            predictor = physical_predictor(model, "per-window")
-        rng = np.random.default_rng(0)
-        history = np.cumsum(rng.normal([40, 5, 0], [5, 5, 1], (n_aircraft, 10, 3)), axis=1)
-        return (lambda: predictor.forecast(history)), {
-            "aircraft": n_aircraft,
-            "history": 10,
-            "horizon": 20,
-            "spread": "per-window",
-            "torch_threads": torch.get_num_threads(),
-        }
-
-    return BenchCase(
-        f"prediction.{model}.forecast-per-window.{n_aircraft}",
-        setup,
-        repeats=50,
-        quick_repeats=5,
-    )
+    kind = "forecast-per-window" if per_window else "forecast"
+    return BenchCase(f"prediction.{model}.{kind}.{n_aircraft}", setup, repeats=50, quick_repeats=5)
 
 
 def _train_epoch(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
@@ -369,7 +351,11 @@ def all_cases() -> list[BenchCase]:
             for model in ("cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm")
             for n in (1, 100)
         ],
-        *[_per_window_case(model, n) for model in ("cv", "ctr", "ekf", "lstm") for n in (1, 100)],
+        *[
+            _forecast_case(model, n, per_window=True)
+            for model in ("cv", "ctr", "ekf", "lstm")
+            for n in (1, 100)
+        ],
         BenchCase(
             "prediction.lstm.train_epoch", _train_epoch, repeats=3, quick_repeats=1, warmup=1
         ),
