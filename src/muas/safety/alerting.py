@@ -89,6 +89,13 @@ class AlertFilterSettings:
     clear_after: int = 3
     """The alert clears after this many consecutive assessments at or below
     ``off_threshold`` (a minimum hold against short dips); ≥ 1."""
+    immediate_threshold: float | None = None
+    """An assessment with P_total above this raises the alert at once, whatever the
+    persistence window holds (≥ ``on_threshold``): persistence guards against a spike
+    near the threshold, but a conflict that first shows up this certain is usually one
+    that appears late (an intruder that turns onto the UAV 3 s before the closest
+    approach), where the second assessment 1 s later costs the escape. None: persistence
+    alone."""
 
     def __post_init__(self) -> None:
         _check_probability(self.on_threshold, "alert on-threshold")
@@ -102,6 +109,13 @@ class AlertFilterSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise MuasInputError(f"alert filter {name} must be an integer >= 1, got {value!r}")
+        if self.immediate_threshold is not None:
+            _check_probability(self.immediate_threshold, "alert immediate threshold")
+            if self.immediate_threshold < self.on_threshold:
+                raise MuasInputError(
+                    f"alert immediate threshold {self.immediate_threshold} is below the "
+                    f"on-threshold {self.on_threshold}"
+                )
         if self.raise_m > self.raise_n:
             raise MuasInputError(
                 f"alert persistence {self.raise_m} of {self.raise_n}: M must be <= N"
@@ -113,7 +127,8 @@ class FilteredAlert:
     """The alert of a fielded alerter: M-of-N persistence to raise, hysteresis to clear.
 
     While down, the alert rises at the assessment that brings the count of
-    assessments above the on-threshold among the last N to M. While up, it
+    assessments above the on-threshold among the last N to M, or at once at an
+    assessment above the immediate threshold where one is set. While up, it
     stays up until ``clear_after`` consecutive assessments are at or below
     the off-threshold; it then clears and the persistence window starts
     afresh (the assessments that raised the old alert do not raise a new one).
@@ -143,7 +158,8 @@ class FilteredAlert:
         p = float(estimate.p_total[0])
         self._recent.append(p > s.on_threshold)
         if not self._up:
-            if sum(self._recent) >= s.raise_m:
+            urgent = s.immediate_threshold is not None and p > s.immediate_threshold
+            if urgent or sum(self._recent) >= s.raise_m:
                 self._up = True
                 self._quiet = 0
             return self._up

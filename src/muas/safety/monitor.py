@@ -105,6 +105,15 @@ class MonitorSettings:
     """The intruder tracker sets aside a report that repeats the previous one exactly
     while the track moves more than this since (a frozen report, treated as missing; see
     :class:`~muas.safety.tracking.KalmanTracker`), metres; None: every report is fused."""
+    near_term_s: float = 0.0
+    """Over this many seconds from now the forecast path of both aircraft fades from the
+    trackers' coordinated-turn extrapolation (weight 1 now) into the predictor's forecast
+    (weight 1 from ``near_term_s`` on), linearly, before the risk estimate and the planner
+    see it. A predictor fitted to a 10 s window of 1 Hz positions lags a manoeuvre by
+    seconds (its turn rate is the window's average: an intruder that reverses its turn
+    is forecast still turning the old way), while the trackers' state at 10 Hz has the
+    current velocity and acceleration. The spread stays the predictor's. 0: the
+    predictor's forecast alone (the paper's)."""
     control_prediction: ControlPrediction = "tracker"
     """Where the controller's intruder positions (over its 2–4 s horizon) come from:
     ``tracker``, a coordinated-turn extrapolation of the latest filtered state at the
@@ -132,6 +141,8 @@ class MonitorSettings:
             raise MuasInputError(f"innovation gate must be > 0, got {self.innovation_gate}")
         if self.repeat_motion_m is not None and not self.repeat_motion_m >= 0:
             raise MuasInputError(f"repeat motion must be >= 0 m, got {self.repeat_motion_m}")
+        if not (math.isfinite(self.near_term_s) and self.near_term_s >= 0):
+            raise MuasInputError(f"near term must be >= 0 s, got {self.near_term_s}")
         for name in ("vo_range_m", "release_s", "tracking_gain", "jerk_sigma"):
             if not getattr(self, name) > 0:
                 raise MuasInputError(f"monitor {name} must be > 0, got {getattr(self, name)}")
@@ -274,6 +285,8 @@ class SafetyMonitor:
         if not (np.all(np.isfinite(forecast.mean)) and np.all(np.isfinite(forecast.rmse))):
             return self._forecast_failed()
         path, rmse = path_from_forecast(window, forecast)
+        if self.settings.near_term_s > 0:
+            path = self._near_term(path)
         if self._sensor_var > 0.0:
             rmse = rmse.copy()
             rmse[1] = np.sqrt(rmse[1] ** 2 + self._sensor_var)
@@ -288,6 +301,17 @@ class SafetyMonitor:
         self._forecast_path = path[1]
         self._forecast_rmse = rmse[1]
         return True
+
+    def _near_term(self, path: FloatArray) -> FloatArray:
+        """Both forecast paths (2, H+1, 3) with their first ``near_term_s`` faded in from the
+        trackers' extrapolation (``MonitorSettings.near_term_s``)."""
+        times = np.arange(path.shape[1], dtype=np.float64) * self.predictor.step_s
+        weight = np.clip(1.0 - times / self.settings.near_term_s, 0.0, 1.0)[:, None]
+        tracked = np.stack(
+            [turn_extrapolation(tracker.state, times) for tracker in (self._own, self._intruder)]
+        )
+        blended: FloatArray = weight * tracked + (1.0 - weight) * path
+        return blended
 
     def _forecast_failed(self) -> bool:
         """A forecast or risk that is not finite: raise the alert (fail-safe, see the module

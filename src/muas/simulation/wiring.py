@@ -28,6 +28,10 @@ from muas.safety.alerting import AlertFilterSettings, AlertRule, make_alert_rule
 from muas.simulation.methods import Method
 
 
+RISK_MPC_IMMEDIATE = 0.5
+"""``risk-mpc``'s alert rises at once at an assessment with P_total above this."""
+
+
 @dataclass(frozen=True)
 class SimulationSettings:
     """What every run of a campaign shares."""
@@ -51,9 +55,16 @@ class SimulationSettings:
     risk_mpc_joint: Joint = "event"
     """How ``risk-mpc``'s P_total over the next k steps is computed: one event over the
     same Monte Carlo trials (the paper's methods keep the paper's product)."""
-    risk_mpc_alert: AlertFilterSettings = field(default_factory=AlertFilterSettings)
+    risk_mpc_alert: AlertFilterSettings = field(
+        default_factory=lambda: AlertFilterSettings(immediate_threshold=RISK_MPC_IMMEDIATE)
+    )
     """``risk-mpc``'s alert filter (persistence 2 of 3, hysteresis 0.1 / 0.05, clear
-    after 3 s); the paper's methods keep the plain threshold."""
+    after 3 s, at once above P = 0.5); the paper's methods keep the plain threshold."""
+    risk_mpc_near_term_s: float = 5.0
+    """``risk-mpc``'s forecasts fade from the trackers' extrapolation into the predictor's
+    over this many seconds (``MonitorSettings.near_term_s``); the paper's methods keep
+    the monitor's (0: the predictor alone). Default suite, σ = 2 m: with the immediate
+    alert it resolved 6 of the 7 late-detected roll intruders that risk-mpc failed."""
     risk_mpc_separation_m: float | None = None
     """D_s of ``risk-mpc``'s risk estimate, m: ``None`` keeps the monitor's (the paper's
     40 m); a user may set the separation its planner keeps (``plan_separation_m``,
@@ -94,6 +105,7 @@ def build_monitor(
             tdc = replace(tdc, separation_m=settings.risk_mpc_separation_m)
         monitor_settings = replace(monitor_settings, tdc=tdc)
         alerting = make_alert_rule(settings.risk_mpc_alert)
+        monitor_settings = replace(monitor_settings, near_term_s=settings.risk_mpc_near_term_s)
     elif method.controller is not None:
         if method.long_horizon:
             model = model.with_horizon(settings.long_horizon)
