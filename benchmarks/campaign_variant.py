@@ -2,7 +2,7 @@
 
     python benchmarks/campaign_variant.py OUT SUITE N SPREAD SEPARATION [JOBS]
         [--min-margin M] [--plan-separation M] [--threshold P] [--joint-steps K]
-        [--sensor white|adsb]
+        [--sensor white|adsb] [--near-term S] [--immediate P|none]
 
 SUITE is ``encounter-model`` or ``nuisance``; N encounters at σ = 2 m, seed 0,
 ``--trials 1000``, the shipped default encounter model; SPREAD ``averaged`` or
@@ -45,6 +45,10 @@ def main() -> None:
     parser.add_argument("--threshold", type=float)
     parser.add_argument("--joint-steps", type=int)
     parser.add_argument("--sensor", default="white")
+    parser.add_argument("--near-term", type=float, help="risk-mpc near term, s (0: off)")
+    parser.add_argument(
+        "--immediate", help="risk-mpc immediate alert threshold ('none': persistence alone)"
+    )
     args = parser.parse_args()
     simulation = SimulationSettings(
         prior_spread=check_spread_kind(args.spread),
@@ -62,6 +66,12 @@ def main() -> None:
             on_threshold=args.threshold,
             off_threshold=args.threshold / 2,
         )
+        simulation = replace(simulation, risk_mpc_alert=alert)
+    if args.near_term is not None:
+        simulation = replace(simulation, risk_mpc_near_term_s=args.near_term)
+    if args.immediate is not None:
+        immediate = None if args.immediate == "none" else float(args.immediate)
+        alert = replace(simulation.risk_mpc_alert, immediate_threshold=immediate)
         simulation = replace(simulation, risk_mpc_alert=alert)
     tdc: dict[str, int] = {"trials": 1000}
     if args.joint_steps is not None:
