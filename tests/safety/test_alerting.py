@@ -116,3 +116,19 @@ def test_factory() -> None:
 def test_bad_settings(kwargs: dict[str, float], message: str) -> None:
     with pytest.raises(MuasInputError, match=message):
         AlertFilterSettings(**kwargs)  # type: ignore[arg-type]
+
+
+def test_an_assessment_above_the_immediate_threshold_raises_at_once() -> None:
+    rule = FilteredAlert(AlertFilterSettings(immediate_threshold=0.5))
+    # 0.4 is one spike (persistence holds it back); 0.6 raises without a second assessment,
+    # and the alert then clears as any other, after three assessments at or below 0.05.
+    assert run(rule, [0.0, 0.4, 0.0, 0.0, 0.6, 0.0, 0.0, 0.0, 0.0]) == [0, 0, 0, 0, 1, 1, 1, 0, 0]
+    # Without it the same 0.6 is one spike.
+    assert run(FilteredAlert(), [0.0, 0.6, 0.0, 0.0]) == [0, 0, 0, 0]
+
+
+def test_the_immediate_threshold_is_not_below_the_on_threshold() -> None:
+    with pytest.raises(MuasInputError, match=r"threshold 0\.05 is below the on-threshold"):
+        AlertFilterSettings(immediate_threshold=0.05)
+    with pytest.raises(MuasInputError, match="immediate threshold must be a probability"):
+        AlertFilterSettings(immediate_threshold=1.5)

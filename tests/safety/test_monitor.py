@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from muas.control import DEFAULT, make_controller
+from muas.errors import MuasInputError
 from muas.prediction.priors import physical_predictor
 from muas.risk import GaussianReference, TdcSettings
 from muas.risk.base import RiskEstimate
@@ -214,3 +216,53 @@ def test_a_correlated_sensor_error_widens_the_intruder_cones() -> None:
     white = RecordingEstimator()
     _head_on(SafetyMonitor(DEFAULT, PATH, CTR, None, estimator=white), steps=200, miss_m=MISS_M)
     np.testing.assert_allclose(np.stack(white.spreads)[:, 0], 0.0, atol=1e-12)
+
+
+class PathRecorder(RecordingEstimator):
+    """The TDC estimator, keeping the intruder's forecast path at each assessment."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.paths: list[np.ndarray] = []
+
+    def estimate(self, path_a, rmse_a, path_b, rmse_b, rng):  # type: ignore[no-untyped-def]
+        self.paths.append(np.array(path_b[0]))
+        return super().estimate(path_a, rmse_a, path_b, rmse_b, rng)
+
+
+def _turning_intruder(t: np.ndarray) -> np.ndarray:
+    """A 50 m/s intruder circling at 10 °/s (radius 286 m), positions (T, 3)."""
+    omega = np.radians(10.0)
+    radius = 50.0 / omega
+    angle = omega * np.asarray(t)
+    return np.column_stack(
+        [800.0 + radius * np.sin(angle), 900.0 - radius * np.cos(angle), np.full(len(t), 300.0)]
+    )
+
+
+def test_the_near_term_comes_from_the_trackers_then_fades_into_the_predictor() -> None:
+    # A CV forecast fitted to 10 s of a turn points along the window's average heading;
+    # the tracker's coordinated-turn extrapolation follows the turn. With a 5 s near term
+    # the first seconds of the forecast are the tracker's and from 5 s on the predictor's.
+    cv = physical_predictor("cv")
+    paths: dict[float, np.ndarray] = {}
+    for near in (0.0, 5.0):
+        recorder = PathRecorder()
+        monitor = SafetyMonitor(
+            DEFAULT, PATH, cv, None, MonitorSettings(near_term_s=near), estimator=recorder
+        )
+        rng = np.random.default_rng(1)
+        truth = _turning_intruder(np.arange(300) * 0.1)
+        for i in range(300):
+            own = np.array([20.0 * 0.1 * i, 0.0, 300.0])
+            monitor.step(i * 0.1, own + rng.normal(0, 1, 3), truth[i] + rng.normal(0, 1, 3))
+        paths[near] = np.stack(recorder.paths)  # (assessments, H+1, 3)
+    # The last assessment is at t = 29 s; its forecast's samples are 0, 1, ... 20 s ahead.
+    ahead = _turning_intruder(29.0 + np.arange(paths[0.0].shape[1]))
+    error = {near: np.linalg.norm(p[-1] - ahead, axis=1) for near, p in paths.items()}
+    assert error[5.0][1] < 0.25 * error[0.0][1], (error[5.0][1], error[0.0][1])
+    assert error[5.0][3] < 0.7 * error[0.0][3], (error[5.0][3], error[0.0][3])  # weight 0.4
+    # From the near term on the path is the predictor's (the same measurements and tracks).
+    np.testing.assert_allclose(paths[5.0][:, 5:], paths[0.0][:, 5:], atol=1e-9)
+    with pytest.raises(MuasInputError, match="near term must be >= 0 s, got -1"):
+        MonitorSettings(near_term_s=-1.0)

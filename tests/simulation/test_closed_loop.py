@@ -252,3 +252,25 @@ def test_risk_mpc_can_assess_the_separation_its_plan_keeps() -> None:
     assert wide["max_collision_prob"] > default["max_collision_prob"] + 0.3
     assert np.isfinite(wide["alert_time_s"])
     assert wide["min_separation_h_m"] > default["min_separation_h_m"]
+
+
+def test_only_risk_mpc_takes_the_near_term_and_the_immediate_alert() -> None:
+    # The paper's methods keep the predictor's forecast and the plain threshold, so that
+    # Table 3 stays the paper's reading; risk-mpc's monitor gets both of its settings.
+    from muas.safety import FilteredAlert, ThresholdAlert
+    from muas.simulation.wiring import RISK_MPC_IMMEDIATE, SimulationSettings, build_monitor
+
+    path = StraightPath(np.zeros(3), np.array([20.0, 0.0, 0.0]))
+    predictor = physical_predictor("ctr")
+    rng = np.random.default_rng(0)
+    monitors = {
+        name: build_monitor(parse_method(name), predictor, DEFAULT, path, 1.0, rng)
+        for name in ("risk-mpc", "vo-mpc-alert", "mpc")
+    }
+    risk = monitors.pop("risk-mpc")
+    assert risk.settings.near_term_s == SimulationSettings().risk_mpc_near_term_s == 5.0
+    assert isinstance(risk.alerting, FilteredAlert)
+    assert risk.alerting.settings.immediate_threshold == RISK_MPC_IMMEDIATE == 0.5
+    for monitor in monitors.values():
+        assert monitor.settings.near_term_s == 0.0
+        assert isinstance(monitor.alerting, ThresholdAlert)

@@ -27,7 +27,6 @@ from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
 from muas.safety.alerting import AlertFilterSettings, AlertRule, make_alert_rule
 from muas.simulation.methods import Method
 
-
 RISK_MPC_IMMEDIATE = 0.5
 """``risk-mpc``'s alert rises at once at an assessment with P_total above this."""
 
