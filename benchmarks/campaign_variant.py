@@ -3,8 +3,10 @@
     python benchmarks/campaign_variant.py OUT SUITE N SPREAD SEPARATION [JOBS]
         [--min-margin M] [--plan-separation M] [--threshold P] [--joint-steps K]
         [--sensor white|adsb] [--near-term S] [--immediate P|none]
+        [--methods none,risk-mpc] [--seed 0] [--noise 2]
 
-SUITE is ``encounter-model`` or ``nuisance``; N encounters at σ = 2 m, seed 0,
+SUITE is ``encounter-model``, ``nuisance`` or ``default`` (the JSBSim intruders that
+``muas campaign`` generates for the seed); N encounters at σ = 2 m, seed 0,
 ``--trials 1000``, the shipped default encounter model; SPREAD ``averaged`` or
 ``per-window`` (``SimulationSettings.prior_spread``); SEPARATION ``none`` (the
 monitor's D_s = 40 m) or risk-mpc's D_s in metres
@@ -24,9 +26,10 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from muas.cli.simulation_commands import write_campaign_outputs
+from muas.cli.simulation_commands import _intruder_dataset, write_campaign_outputs
 from muas.prediction.priors import check_spread_kind
 from muas.simulation.campaign import CampaignSettings, prepare_folder, run_campaign
+from muas.simulation.encounters import SuiteSettings
 from muas.simulation.sensors import sensor_from_name
 from muas.simulation.suites import traffic_suite
 from muas.simulation.wiring import SimulationSettings, with_tdc
@@ -45,6 +48,9 @@ def main() -> None:
     parser.add_argument("--threshold", type=float)
     parser.add_argument("--joint-steps", type=int)
     parser.add_argument("--sensor", default="white")
+    parser.add_argument("--methods", default="none,risk-mpc", help="comma-separated")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noise", default="2", help="comma-separated σ, m")
     parser.add_argument("--near-term", type=float, help="risk-mpc near term, s (0: off)")
     parser.add_argument(
         "--immediate", help="risk-mpc immediate alert threshold ('none': persistence alone)"
@@ -76,18 +82,22 @@ def main() -> None:
     tdc: dict[str, int] = {"trials": 1000}
     if args.joint_steps is not None:
         tdc["joint_steps"] = args.joint_steps
+    methods = tuple(args.methods.split(","))
+    default = args.suite == "default"
     settings = CampaignSettings(
         encounters=args.encounters,
-        noise_levels=(2.0,),
-        methods=("none", "risk-mpc"),
-        seed=0,
+        noise_levels=tuple(float(v) for v in args.noise.split(",")),
+        methods=methods,
+        seed=args.seed,
         simulation=with_tdc(simulation, **tdc),
-        suite=traffic_suite(args.suite, None),
-        risk_ratios=True,
+        suite=SuiteSettings() if default else traffic_suite(args.suite, None),
+        risk_ratios="none" in methods,
         sensor=sensor_from_name(args.sensor),
     )
     prepare_folder(settings, args.out)
-    runs = run_campaign(settings, args.out, None, "local", args.jobs)
+    # The default suite's intruders: the JSBSim set `muas campaign` generates for this seed.
+    dataset = _intruder_dataset(None, args.out, args.seed) if default else None
+    runs = run_campaign(settings, args.out, dataset, "local", args.jobs)
     write_campaign_outputs(runs, args.out, settings, ())
     print("wrote", args.out)
 
