@@ -48,6 +48,7 @@ from muas.risk.base import RiskEstimator
 from muas.risk.encounter import path_from_forecast
 from muas.risk.tdc import TdcEstimator, TdcSettings
 from muas.safety.alerting import AlertRule, ThresholdAlert
+from muas.safety.fleet import blend_near_term, turn_extrapolations
 from muas.safety.paths import NominalPath
 from muas.safety.tracking import (
     REPEAT_MOTION_M,
@@ -305,13 +306,11 @@ class SafetyMonitor:
     def _near_term(self, path: FloatArray) -> FloatArray:
         """Both forecast paths (2, H+1, 3) with their first ``near_term_s`` faded in from the
         trackers' extrapolation (``MonitorSettings.near_term_s``)."""
-        times = np.arange(path.shape[1], dtype=np.float64) * self.predictor.step_s
-        weight = np.clip(1.0 - times / self.settings.near_term_s, 0.0, 1.0)[:, None]
-        tracked = np.stack(
-            [turn_extrapolation(tracker.state, times) for tracker in (self._own, self._intruder)]
-        )
-        blended: FloatArray = weight * tracked + (1.0 - weight) * path
-        return blended
+        step = self.predictor.step_s
+        times = np.arange(path.shape[1], dtype=np.float64) * step
+        states = np.stack([self._own.state, self._intruder.state])
+        tracked = turn_extrapolations(states, times)
+        return blend_near_term(path, tracked, step, self.settings.near_term_s)
 
     def _forecast_failed(self) -> bool:
         """A forecast or risk that is not finite: raise the alert (fail-safe, see the module
