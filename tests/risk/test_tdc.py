@@ -162,3 +162,27 @@ def test_bad_settings() -> None:
         TdcSettings(trials=0)
     with pytest.raises(MuasInputError, match="unknown TDC rule"):
         TdcSettings(rule="nearest")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
+@pytest.mark.parametrize("joint_kind", ["event", "product"])
+def test_pairs_proved_apart_have_exactly_zero_risk(rule: str, joint_kind: str) -> None:
+    # 400 random straight-line pairs at 0.1–3 km: a pair the bound proves apart has P = 0
+    # in the Monte Carlo at every trial count; the bound is not vacuous (it keeps pairs
+    # that do conflict and proves most far pairs apart).
+    rng = np.random.default_rng(5)
+    n, steps = 400, 20
+    t = np.arange(steps + 1, dtype=float)
+    start_b = rng.uniform(-3000, 3000, (n, 3)) * np.array([1, 1, 0.02])
+    velocity_a = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, 0.05])
+    velocity_b = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, 0.05])
+    path_a = t[None, :, None] * velocity_a[:, None]
+    path_b = start_b[:, None] + t[None, :, None] * velocity_b[:, None]
+    rmse = np.broadcast_to(5.0 * t, (n, steps + 1)).copy()
+    estimator = TdcEstimator(TdcSettings(trials=2000, rule=rule, joint=joint_kind))  # type: ignore[arg-type]
+    apart = estimator.impossible(path_a, rmse, path_b, rmse)
+    estimate = estimator.estimate(path_a, rmse, path_b, rmse, np.random.default_rng(0))
+    assert np.all(estimate.p_total[apart] == 0.0)
+    assert np.all(estimate.p_step[apart] == 0.0)
+    assert 0.3 * n < apart.sum() < n  # most far pairs proved apart, never all
+    assert np.all(~apart[estimate.p_total > 0])

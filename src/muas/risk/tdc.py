@@ -381,7 +381,20 @@ class TdcEstimator:
         s = self.settings
         path_a, rmse_a, path_b, rmse_b = check_pair(path_a, rmse_a, path_b, rmse_b)
         k, n_pairs = s.joint_steps, path_a.shape[0]
-        # Batch (pair, start): cones starting 0..k−1 steps ahead, flattened to (P·k,).
+        flat_a, flat_b = self._cones(path_a, rmse_a, path_b, rmse_b)
+        if s.joint == "event":
+            p, total = event_probability(flat_a, flat_b, s, rng)
+            return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold, p_total=total)
+        p = conflict_probability(flat_a, flat_b, s, rng).reshape(n_pairs, k)
+        return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold)
+
+    def _cones(
+        self, path_a: FloatArray, rmse_a: FloatArray, path_b: FloatArray, rmse_b: FloatArray
+    ) -> tuple[Cones, Cones]:
+        """Both aircraft's cones per (pair, start), flattened to (P·k,)."""
+        s = self.settings
+        k, n_pairs = s.joint_steps, path_a.shape[0]
+        # Batch (pair, start): cones starting 0..k−1 steps ahead.
         grid = np.broadcast_to(np.arange(k), (n_pairs, k))
         # Both aircraft's cones in one call (the cost is numpy's per-call overhead).
         both = build_cones(
@@ -391,10 +404,22 @@ class TdcEstimator:
             s,
         )
         own_rows = np.repeat(np.arange(2 * n_pairs) < n_pairs, k).reshape(2 * n_pairs, k)
-        flat_a = _select(both, own_rows)
-        flat_b = _select(both, ~own_rows)
-        if s.joint == "event":
-            p, total = event_probability(flat_a, flat_b, s, rng)
-            return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold, p_total=total)
-        p = conflict_probability(flat_a, flat_b, s, rng).reshape(n_pairs, k)
-        return RiskEstimate.from_probabilities(p, s.trials, s.alert_threshold)
+        return _select(both, own_rows), _select(both, ~own_rows)
+
+    def impossible(
+        self, path_a: FloatArray, rmse_a: FloatArray, path_b: FloatArray, rmse_b: FloatArray
+    ) -> NDArray[np.bool_]:
+        """Pairs (P,) whose cones cannot conflict in any of the k windows, without sampling.
+
+        No level pair of any window comes within D_s even with both points at the edge
+        of their disks (the kernel's own bound, ``_candidates``): every trial misses, so
+        P_c and P_total are exactly 0. The airspace simulation skips the Monte Carlo of
+        such pairs (most pairs of a busy airspace are far apart)."""
+        path_a, rmse_a, path_b, rmse_b = check_pair(path_a, rmse_a, path_b, rmse_b)
+        n_pairs = path_a.shape[0]
+        if n_pairs == 0:
+            return np.zeros(0, dtype=bool)
+        flat_a, flat_b = self._cones(path_a, rmse_a, path_b, rmse_b)
+        possible, _ = _candidates(flat_a, flat_b, self.settings)
+        result: NDArray[np.bool_] = ~possible.reshape(n_pairs, -1).any(axis=1)
+        return result
