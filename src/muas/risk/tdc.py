@@ -421,5 +421,5 @@ class TdcEstimator:
             return np.zeros(0, dtype=bool)
         flat_a, flat_b = self._cones(path_a, rmse_a, path_b, rmse_b)
         possible, _ = _candidates(flat_a, flat_b, self.settings)
-        result: NDArray[np.bool_] = ~possible.reshape(n_pairs, -1).any(axis=1)
+        result: NDArray[np.bool_] = np.logical_not(possible.reshape(n_pairs, -1).any(axis=1))
         return result

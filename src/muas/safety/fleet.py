@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from muas.prediction.ekf import MEASUREMENT, STATE_SIZE, ca_transition, kf_gain
 from muas.safety.tracking import MAX_TURN_RATE_RPS, jerk_noise
@@ -63,7 +64,7 @@ class AgeGains:
         self.gains = np.stack(gains)
         self._f_t = np.ascontiguousarray(f.T)
 
-    def gain(self, ages: FloatArray) -> FloatArray:
+    def gain(self, ages: NDArray[np.int64]) -> FloatArray:
         """Gains (n, 9, 3) for tracks of ``ages`` (n,) fused measurements."""
         index = np.minimum(np.asarray(ages, dtype=np.int64), len(self.gains) - 1)
         result: FloatArray = self.gains[index]
@@ -80,7 +81,7 @@ class BatchTracks:
     filters: AgeGains
     keys: list[tuple[int, int]] = field(default_factory=list)
     states: FloatArray = field(default_factory=lambda: np.zeros((0, STATE_SIZE)))
-    ages: FloatArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    ages: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def __len__(self) -> int:
         return len(self.keys)

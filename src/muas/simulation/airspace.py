@@ -1,0 +1,758 @@
+"""Shared airspace: every UAV runs its own safety logic against every aircraft it sees.
+
+One run flies an :class:`~muas.simulation.airspace_scenario.AirspaceScenario`
+with one method for all UAVs, at the control step (0.1 s):
+
+- **Sensors and tracks.** Each UAV measures its own position (navigation) and the
+  position of every aircraft within ``sensor_range_m`` (white noise σ, drawn
+  independently for each observer: no shared truth) and tracks each with the
+  monitor's constant-acceleration Kalman filter (:class:`~muas.safety.fleet.BatchTracks`).
+- **Assessment (1 Hz)**, as ``risk-mpc``'s monitor: both aircraft of every tracked
+  pair with a full history are forecast by the in-loop predictor (``ctr`` with its
+  prior spread; the first 5 s faded in from the trackers' extrapolation), pairs whose
+  cones provably cannot conflict are set aside exactly (P = 0 without sampling:
+  :meth:`~muas.risk.tdc.TdcEstimator.impossible`, so the cost grows with the close
+  pairs, not with N²), the rest get the time-aligned TDC event probability, and each
+  pair's alert filter (persistence, hysteresis, immediate above 0.5) raises or
+  clears its alert.
+- **Methods** (the same for every UAV of a run):
+
+  - ``none``: every UAV flies its route (the alerts are still computed and counted);
+  - ``risk-mpc``: a UAV with an alert up plans over the forecasts of every aircraft
+    that can conflict with it (:class:`~muas.control.multi.MultiPlanner`, chance
+    constraints with the forecast's spread, at most ``max_intruders``), giving way to
+    manned aircraft (behind a crossing one, to the right head-on) and following the
+    UAV rule against other UAVs; the plan is followed at 10 Hz (its accelerations plus
+    a PD law on its states). Unlike the single-intruder ``risk-mpc`` there is no
+    tactical VO-MPC layer under the plan;
+  - ``mvp``: BlueSky's state-based detection and Modified Voltage Potential
+    resolution on the UAV's tracks (:class:`~muas.control.resolvers.MvpResolver`), at 1 Hz;
+  - ``orca``: ORCA (RVO2) on the UAV's tracks
+    (:class:`~muas.control.resolvers.OrcaResolver`), at 1 Hz.
+
+  A UAV returns to its route ``release_s`` after its last alert (or conflict).
+- **Events** (truth), per pair of a UAV with any other aircraft: closest approach,
+  NMAC (500 ft / 100 ft), loss of well clear (sUAS: 2000 ft / 250 ft) and collision
+  (3-D distance below ``collision_distance_m``), each counted once per encounter (the
+  pair re-arms once it is outside the well-clear volume again), per flight hour of the
+  UAVs.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.stats import norm
+
+from muas.control import DEFAULT
+from muas.control.geometry import right_of
+from muas.control.model import UavModel, saturate_control, saturate_velocity, transition
+from muas.control.multi import MultiPlanner, side_normals
+from muas.control.resolvers import MvpResolver, OrcaResolver, ResolverSettings
+from muas.control.risk_mpc import RiskMpcSettings, give_way_side
+from muas.errors import MuasInputError
+from muas.prediction.priors import physical_predictor
+from muas.risk.base import RiskEstimate
+from muas.risk.encounter import path_from_forecast
+from muas.risk.tdc import TdcEstimator, TdcSettings
+from muas.safety.alerting import AlertFilterSettings, FilteredAlert
+from muas.safety.fleet import AgeGains, BatchTracks, blend_near_term, turn_extrapolations
+from muas.simulation.airspace_scenario import UAV_RULES, AirspaceScenario, UavRule
+from muas.simulation.metrics import (
+    NMAC_HORIZONTAL_M,
+    NMAC_VERTICAL_M,
+    SUAS_HORIZONTAL_M,
+    SUAS_VERTICAL_M,
+)
+from muas.types import FloatArray
+
+AirspaceMethod = Literal["none", "risk-mpc", "mvp", "orca"]
+AIRSPACE_METHODS: tuple[str, ...] = ("none", "risk-mpc", "mvp", "orca")
+
+
+@dataclass(frozen=True)
+class AirspaceSettings:
+    """How the UAVs see, assess and avoid in an airspace run."""
+
+    noise_sigma_m: float = 2.0
+    """σ of every position measurement (navigation and surveillance), m."""
+    sensor_range_m: float = 3000.0
+    """Each UAV tracks the aircraft within this 3-D distance, m."""
+    uav_rule: UavRule = "cooperative"
+    """Between two UAVs: ``cooperative`` (both plan around each other, on consistent
+    sides) or ``right-hand`` (only the UAV that has the other on its right, or both
+    head-on, gives way)."""
+    tdc: TdcSettings = field(
+        default_factory=lambda: TdcSettings(rule="time-aligned", joint="event", trials=1000)
+    )
+    """The risk estimate (``risk-mpc``'s: time-aligned rule, one event over k windows)."""
+    alert: AlertFilterSettings = field(
+        default_factory=lambda: AlertFilterSettings(immediate_threshold=0.5)
+    )
+    screen_trials: int = 100
+    """Trials of a first Monte Carlo pass over the pairs not proved apart; only pairs with a
+    conflict in it get the full ``tdc.trials``, the others are taken as P = 0. At 100
+    trials a pair at the alert threshold (P = 0.1) shows no conflict with probability
+    0.9¹⁰⁰ = 3·10⁻⁵, and one that shows none has P < 3 % at 95 % confidence: the alert
+    decisions are the same, at a tenth of the cost (most close pairs of a busy airspace
+    are at P = 0). 0: every pair gets the full trials."""
+    near_term_s: float = 5.0
+    """The forecasts' first seconds from the trackers (``MonitorSettings.near_term_s``)."""
+    risk_mpc: RiskMpcSettings = field(default_factory=RiskMpcSettings)
+    """The plan's separation, chance-constraint δ and margins, right of way."""
+    max_intruders: int = 6
+    """Aircraft in one plan at most (the nearest at their forecast closest approach)."""
+    plan_gain: float = 1.0
+    """k_p of the PD law that follows the plan (k_d = 2√k_p), 1/s²."""
+    resolver: ResolverSettings = field(default_factory=ResolverSettings)
+    """MVP's and ORCA's protected zone and look-ahead."""
+    velocity_gain: float = 1.0
+    """How fast a UAV takes up MVP's or ORCA's velocity command, 1/s."""
+    release_s: float = 3.0
+    tracking_gain: float = 0.25
+    """k_p of the route-following law (the monitor's), 1/s²."""
+    collision_distance_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.uav_rule not in UAV_RULES:
+            raise MuasInputError(
+                f"unknown UAV rule {self.uav_rule!r} (choose from {', '.join(UAV_RULES)})"
+            )
+        if not self.noise_sigma_m >= 0:
+            raise MuasInputError(f"noise sigma must be >= 0 m, got {self.noise_sigma_m}")
+        if not self.sensor_range_m > 0:
+            raise MuasInputError(f"sensor range must be > 0 m, got {self.sensor_range_m}")
+        if isinstance(self.screen_trials, bool) or not 0 <= self.screen_trials <= self.tdc.trials:
+            raise MuasInputError(
+                f"screen trials must be in [0, {self.tdc.trials}], got {self.screen_trials}"
+            )
+        if isinstance(self.max_intruders, bool) or self.max_intruders < 1:
+            raise MuasInputError(f"max intruders must be >= 1, got {self.max_intruders}")
+
+
+def check_method(name: str) -> str:
+    if name not in AIRSPACE_METHODS:
+        raise MuasInputError(
+            f"unknown airspace method {name!r} (choose from {', '.join(AIRSPACE_METHODS)})"
+        )
+    return name
+
+
+@dataclass
+class PairEvents:
+    """What happened between one UAV and one other aircraft (truth)."""
+
+    min_distance_m: float = math.inf
+    min_horizontal_m: float = math.inf
+    nmac: int = 0
+    lowc: int = 0
+    collisions: int = 0
+    inside_nmac: bool = False
+    inside_lowc: bool = False
+    inside_collision: bool = False
+
+
+@dataclass
+class AirspaceResult:
+    """One airspace run: per-pair events, per-UAV costs and the trajectories."""
+
+    method: str
+    settings: AirspaceSettings
+    scenario: AirspaceScenario
+    pairs: dict[tuple[str, str], PairEvents]
+    """(UAV name, other aircraft's name) → events."""
+    uav_positions: FloatArray
+    """(T+1, N, 3) true UAV positions."""
+    nominal_positions: FloatArray
+    """(T+1, N, 3) where each UAV's route had it."""
+    alerts: int
+    """Alerts raised (a pair's alert rising), all UAVs."""
+    avoid_steps: int
+    """UAV-steps spent off the route-following law."""
+    plans: int
+    plan_failures: int
+    wall_s: float
+    assessed_pairs: int
+    """Pair assessments with a Monte Carlo (not proved apart)."""
+    pruned_pairs: int
+    """Pair assessments proved apart (P = 0 without sampling)."""
+    screened_pairs: int = 0
+    """Pair assessments that went through the screening pass (``screen_trials``)."""
+
+    @property
+    def flight_hours(self) -> float:
+        return len(self.scenario.uavs) * self.scenario.duration_s / 3600.0
+
+    def summary(self) -> dict[str, Any]:
+        """One row of the method table (counts, per flight hour, costs)."""
+        manned = [p for (_, other), p in self.pairs.items() if not other.startswith("uav")]
+        uavs = [p for (_, other), p in self.pairs.items() if other.startswith("uav")]
+        deviation = np.linalg.norm(self.uav_positions - self.nominal_positions, axis=-1)
+        hours = self.flight_hours
+        row: dict[str, Any] = {"method": self.method, "flight_hours": hours}
+        for label, group in (("manned", manned), ("uav", uavs)):
+            for event in ("nmac", "lowc", "collisions"):
+                count = int(sum(getattr(p, event) for p in group))
+                row[f"{event}_{label}"] = count
+                row[f"{event}_{label}_per_fh"] = count / hours
+        row.update(
+            {
+                "min_distance_manned_m": min((p.min_distance_m for p in manned), default=None),
+                "min_distance_uav_m": min((p.min_distance_m for p in uavs), default=None),
+                "alerts": self.alerts,
+                "alerts_per_fh": self.alerts / hours,
+                "mean_deviation_m": float(deviation.mean()),
+                "max_deviation_m": float(deviation.max()),
+                "avoid_share": self.avoid_steps / max(deviation.size, 1),
+                "plans": self.plans,
+                "plan_failures": self.plan_failures,
+                "wall_s": self.wall_s,
+                "real_time_factor": self.scenario.duration_s / max(self.wall_s, 1e-9),
+                "assessed_pairs": self.assessed_pairs,
+                "pruned_pairs": self.pruned_pairs,
+                "screened_pairs": self.screened_pairs,
+            }
+        )
+        return row
+
+
+class _Routes:
+    """All UAVs' routes evaluated at once: states (N, 6) at time t."""
+
+    def __init__(self, scenario: AirspaceScenario) -> None:
+        width = max(len(u.waypoints) for u in scenario.uavs)
+        n = len(scenario.uavs)
+        self.points = np.zeros((n, width, 3))
+        self.arrival = np.full((n, width), np.inf)
+        self.count = np.zeros(n, dtype=np.int64)
+        for i, uav in enumerate(scenario.uavs):
+            w = np.asarray(uav.waypoints, dtype=float)
+            self.points[i, : len(w)] = w
+            self.points[i, len(w) :] = w[-1]
+            lengths = np.linalg.norm(np.diff(w, axis=0), axis=1)
+            self.arrival[i, : len(w)] = np.concatenate([[0.0], np.cumsum(lengths)]) / uav.speed_mps
+            self.count[i] = len(w)
+        self.speed = np.array([u.speed_mps for u in scenario.uavs])
+
+    def states(self, t: float | FloatArray) -> FloatArray:
+        """(N, 6) at one time, or (N, K, 6) at times (K,)."""
+        times = np.atleast_1d(np.asarray(t, dtype=float))
+        leg = (self.arrival[:, None, :] <= times[None, :, None]).sum(axis=-1) - 1  # (N, K)
+        leg = np.clip(leg, 0, self.count[:, None] - 2)
+        rows = np.arange(len(self.points))[:, None]
+        start = self.points[rows, leg]
+        end = self.points[rows, leg + 1]
+        direction = end - start
+        length = np.maximum(np.linalg.norm(direction, axis=-1, keepdims=True), 1e-9)
+        velocity = direction / length * self.speed[:, None, None]
+        position = start + velocity * (times[None, :] - self.arrival[rows, leg])[..., None]
+        result: FloatArray = np.concatenate([position, velocity], axis=-1)
+        return result[:, 0] if np.ndim(t) == 0 else result
+
+
+def _uav_name(i: int) -> str:
+    return f"uav-{i:03d}"
+
+
+class AirspaceRun:
+    """One run of one method over a scenario (see the module docstring)."""
+
+    def __init__(
+        self,
+        scenario: AirspaceScenario,
+        method: str,
+        settings: AirspaceSettings | None = None,
+        model: UavModel = DEFAULT,
+    ) -> None:
+        scenario.check()
+        self.scenario = scenario
+        self.method = check_method(method)
+        self.settings = settings or AirspaceSettings()
+        self.model = model
+        s = self.settings
+        self.predictor = physical_predictor("ctr")
+        self.estimator = TdcEstimator(s.tdc)
+        self.screen = TdcEstimator(replace(s.tdc, trials=max(s.screen_trials, 1)))
+        if self.predictor.horizon < s.tdc.steps_needed:
+            raise MuasInputError("the predictor's horizon is shorter than the TDC needs")
+        self.history = self.predictor.history
+        self.ratio = round(self.predictor.step_s / scenario.dt_s)
+        self.routes = _Routes(scenario)
+        self.plan_model = replace(model, dt_s=self.predictor.step_s, horizon=self.predictor.horizon)
+        self.planner = MultiPlanner(self.plan_model) if method == "risk-mpc" else None
+        self.mvp = MvpResolver(model, s.resolver) if method == "mvp" else None
+        self.orca = OrcaResolver(model, s.resolver) if method == "orca" else None
+        self._z = float(norm.ppf(1.0 - s.risk_mpc.plan_delta))
+        self._inside: set[tuple[str, str]] = set()
+
+    # -- the run ----------------------------------------------------------------------
+    def run(self) -> AirspaceResult:
+        started = time.perf_counter()
+        sc, s, model = self.scenario, self.settings, self.model
+        n, steps, dt = len(sc.uavs), sc.steps, sc.dt_s
+        noise_rng = np.random.default_rng([sc.seed, 1])
+        risk_rng = np.random.default_rng([sc.seed, 2])
+        process_rng = np.random.default_rng([sc.seed, 3])
+        gains = AgeGains(dt, max(s.noise_sigma_m, 1e-3), 3.0)
+        own_tracks = BatchTracks(gains)
+        pair_tracks = BatchTracks(gains)
+        own_history = np.zeros((n, self.history, 3))
+        pair_history: dict[tuple[int, int], FloatArray] = {}
+        history_count: dict[tuple[int, int], int] = {}
+        filters: dict[tuple[int, int], FilteredAlert] = {}
+        alert_up: dict[tuple[int, int], bool] = {}
+        last_alert = np.full(n, -np.inf)
+        plans: dict[int, tuple[float, FloatArray, FloatArray]] = {}
+        commands: dict[int, FloatArray] = {}
+        a_mat, b_mat = transition(dt)
+        state = self.routes.states(0.0)
+        state_hist = np.zeros((steps + 1, n, 3))
+        nominal_hist = np.zeros((steps + 1, n, 3))
+        events: dict[tuple[str, str], PairEvents] = {}
+        counters = dict.fromkeys(
+            ("alerts", "avoid", "plans", "failures", "mc", "pruned", "screened"), 0
+        )
+        flights = sc.manned
+        starts = np.array([f.start_step for f in flights], dtype=np.int64)
+        ends = np.array([f.end_step for f in flights], dtype=np.int64)
+        for i in range(steps + 1):
+            t = i * dt
+            nominal = self.routes.states(t)
+            state_hist[i], nominal_hist[i] = state[:, :3], nominal[:, :3]
+            active = np.flatnonzero((starts <= i) & (ends > i))
+            manned_p = np.array([flights[j].positions[i - starts[j]] for j in active]).reshape(
+                -1, 3
+            )
+            manned_v = np.array([flights[j].velocities[i - starts[j]] for j in active]).reshape(
+                -1, 3
+            )
+            # Every aircraft: UAVs are ids 0..N−1, manned flight j is id N + j.
+            ids = np.concatenate([np.arange(n), n + active])
+            positions = np.vstack([state[:, :3], manned_p])
+            velocities = np.vstack([state[:, 3:], manned_v])
+            self._events(i, t, ids, positions, velocities, n, events)
+            # Sensors: own navigation and each UAV's surveillance, independent noise.
+            own = own_tracks.step(
+                [(k, k) for k in range(n)],
+                state[:, :3] + noise_rng.normal(0, s.noise_sigma_m, (n, 3)),
+            )
+            tree = cKDTree(positions)
+            seen = tree.query_ball_point(state[:, :3], s.sensor_range_m)
+            keys = [(o, int(ids[j])) for o in range(n) for j in sorted(seen[o]) if ids[j] != o]
+            index = {int(a): k for k, a in enumerate(ids)}
+            truth = np.array([positions[index[b]] for _, b in keys]).reshape(-1, 3)
+            measured = truth + noise_rng.normal(0, s.noise_sigma_m, truth.shape)
+            tracked = pair_tracks.step(keys, measured)
+            if i % self.ratio == 0:
+                self._assess(
+                    t,
+                    own,
+                    keys,
+                    tracked,
+                    own_history,
+                    pair_history,
+                    history_count,
+                    filters,
+                    alert_up,
+                    last_alert,
+                    plans,
+                    commands,
+                    nominal,
+                    risk_rng,
+                    counters,
+                    i,
+                )
+            accel = self._control(t, state, own, nominal, last_alert, plans, commands, counters)
+            nxt = state @ a_mat.T + saturate_control(accel, model) @ b_mat.T
+            if model.velocity_noise_mps > 0:
+                nxt[:, 3:] += process_rng.normal(0.0, model.velocity_noise_mps, (n, 3))
+            nxt[:, 3:] = saturate_velocity(nxt[:, 3:], model)
+            state = nxt
+        return AirspaceResult(
+            method=self.method,
+            settings=s,
+            scenario=sc,
+            pairs=events,
+            uav_positions=state_hist,
+            nominal_positions=nominal_hist,
+            alerts=counters["alerts"],
+            avoid_steps=counters["avoid"],
+            plans=counters["plans"],
+            plan_failures=counters["failures"],
+            wall_s=time.perf_counter() - started,
+            assessed_pairs=counters["mc"],
+            pruned_pairs=counters["pruned"],
+            screened_pairs=counters["screened"],
+        )
+
+    def _name(self, aircraft: int) -> str:
+        n = len(self.scenario.uavs)
+        return _uav_name(aircraft) if aircraft < n else self.scenario.manned[aircraft - n].name
+
+    def _events(
+        self,
+        i: int,
+        t: float,
+        ids: FloatArray,
+        positions: FloatArray,
+        velocities: FloatArray,
+        n: int,
+        events: dict[tuple[str, str], PairEvents],
+    ) -> None:
+        """Update every close pair's events (pairs with a UAV, within the well-clear reach)."""
+        tree = cKDTree(positions[:, :2])
+        reach = SUAS_HORIZONTAL_M + 2 * 200.0 * self.scenario.dt_s
+        close = tree.query_pairs(reach, output_type="ndarray")
+        close = close[(ids[close[:, 0]] < n) | (ids[close[:, 1]] < n)]
+        updated: set[tuple[str, str]] = set()
+        for a, b in close:
+            ia, ib = int(ids[a]), int(ids[b])
+            if ia >= n:  # the UAV first
+                ia, ib, a, b = ib, ia, b, a
+            key = (_uav_name(ia), self._name(ib))
+            if ib < n and ia > ib:
+                key = (_uav_name(ib), _uav_name(ia))
+            record = events.setdefault(key, PairEvents())
+            updated.add(key)
+            gap = positions[a] - positions[b]
+            horizontal = float(math.hypot(gap[0], gap[1]))
+            vertical = abs(float(gap[2]))
+            distance = math.hypot(horizontal, vertical)
+            record.min_distance_m = min(record.min_distance_m, distance)
+            record.min_horizontal_m = min(record.min_horizontal_m, horizontal)
+            nmac = horizontal < NMAC_HORIZONTAL_M and vertical < NMAC_VERTICAL_M
+            lowc = horizontal < SUAS_HORIZONTAL_M and vertical < SUAS_VERTICAL_M
+            collision = distance < self.settings.collision_distance_m
+            record.nmac += int(nmac and not record.inside_nmac)
+            record.collisions += int(collision and not record.inside_collision)
+            record.lowc += int(lowc and not record.inside_lowc)
+            # A pair re-arms each event once it is outside the well-clear volume.
+            record.inside_lowc = lowc
+            record.inside_nmac = (record.inside_nmac or nmac) and lowc
+            record.inside_collision = (record.inside_collision or collision) and lowc
+        # Pairs that left the reach are outside the well-clear volume: they re-arm.
+        for key in self._inside - updated:
+            record = events[key]
+            record.inside_lowc = record.inside_nmac = record.inside_collision = False
+        self._inside = {key for key in updated if events[key].inside_lowc}
+
+    # -- assessment -------------------------------------------------------------------
+    def _assess(
+        self,
+        t: float,
+        own: FloatArray,
+        keys: list[tuple[int, int]],
+        tracked: FloatArray,
+        own_history: FloatArray,
+        pair_history: dict[tuple[int, int], FloatArray],
+        history_count: dict[tuple[int, int], int],
+        filters: dict[tuple[int, int], FilteredAlert],
+        alert_up: dict[tuple[int, int], bool],
+        last_alert: FloatArray,
+        plans: dict[int, tuple[float, FloatArray, FloatArray]],
+        commands: dict[int, FloatArray],
+        nominal: FloatArray,
+        rng: np.random.Generator,
+        counters: dict[str, int],
+        step: int,
+    ) -> None:
+        s = self.settings
+        own_history[:] = np.concatenate([own_history[:, 1:], own[:, None, :3]], axis=1)
+        filled = min(step // self.ratio + 1, self.history)
+        live = set(keys)
+        for key in list(pair_history):
+            if key not in live:  # the aircraft left the sensor's range: the track is gone
+                del pair_history[key], history_count[key]
+                filters.pop(key, None)
+                alert_up.pop(key, None)
+        for k, key in enumerate(keys):
+            buffer = pair_history.get(key)
+            if buffer is None:
+                buffer = pair_history[key] = np.zeros((self.history, 3))
+                history_count[key] = 0
+            buffer[:-1] = buffer[1:]
+            buffer[-1] = tracked[k, :3]
+            history_count[key] += 1
+        ready = [k for k, key in enumerate(keys) if history_count[key] >= self.history]
+        if filled < self.history or not ready:
+            self._decide(
+                t,
+                own,
+                keys,
+                tracked,
+                [],
+                None,
+                None,
+                alert_up,
+                last_alert,
+                plans,
+                commands,
+                nominal,
+                counters,
+            )
+            return
+        observers = np.array([keys[k][0] for k in ready])
+        windows = np.stack(
+            [own_history[observers], np.stack([pair_history[keys[k]] for k in ready])], axis=1
+        )  # (P, 2, L, 3)
+        flat = windows.reshape(-1, self.history, 3)
+        forecast = self.predictor.forecast(flat)
+        path, rmse = path_from_forecast(flat, forecast)
+        states = np.stack([own[observers], tracked[ready]], axis=1).reshape(-1, 9)
+        times = np.arange(path.shape[1], dtype=np.float64) * self.predictor.step_s
+        path = blend_near_term(
+            path, turn_extrapolations(states, times), self.predictor.step_s, s.near_term_s
+        )
+        path = path.reshape(len(ready), 2, *path.shape[1:])
+        rmse = rmse.reshape(len(ready), 2, -1)
+        apart = self.estimator.impossible(path[:, 0], rmse[:, 0], path[:, 1], rmse[:, 1])
+        p_total = np.zeros(len(ready))
+        risky = np.flatnonzero(~apart)
+        counters["pruned"] += int(apart.sum())
+        if len(risky) and s.screen_trials:
+            first = self.screen.estimate(
+                path[risky, 0], rmse[risky, 0], path[risky, 1], rmse[risky, 1], rng
+            )
+            counters["screened"] += len(risky)
+            risky = risky[first.p_total > 0]
+        counters["mc"] += len(risky)
+        if len(risky):
+            estimate = self.estimator.estimate(
+                path[risky, 0], rmse[risky, 0], path[risky, 1], rmse[risky, 1], rng
+            )
+            p_total[risky] = estimate.p_total
+        for r, k in enumerate(ready):
+            key = keys[k]
+            if key not in filters:
+                if p_total[r] <= 0.0:
+                    continue  # nothing to filter yet: P = 0 leaves a fresh filter down
+                filters[key] = FilteredAlert(s.alert)
+            single = RiskEstimate.from_probabilities(
+                p_total[r : r + 1, None], s.tdc.trials, s.alert.on_threshold, p_total[r : r + 1]
+            )
+            up = filters[key].update(single)
+            if up and not alert_up.get(key, False):
+                counters["alerts"] += 1
+            alert_up[key] = up
+            if up:
+                last_alert[key[0]] = t
+        candidates = [(ready[int(r)], int(r)) for r in risky]
+        self._decide(
+            t,
+            own,
+            keys,
+            tracked,
+            candidates,
+            path,
+            rmse,
+            alert_up,
+            last_alert,
+            plans,
+            commands,
+            nominal,
+            counters,
+        )
+
+    def _decide(
+        self,
+        t: float,
+        own: FloatArray,
+        keys: list[tuple[int, int]],
+        tracked: FloatArray,
+        candidates: list[tuple[int, int]],
+        path: FloatArray | None,
+        rmse: FloatArray | None,
+        alert_up: dict[tuple[int, int], bool],
+        last_alert: FloatArray,
+        plans: dict[int, tuple[float, FloatArray, FloatArray]],
+        commands: dict[int, FloatArray],
+        nominal: FloatArray,
+        counters: dict[str, int],
+    ) -> None:
+        """The method's decision at an assessment: plans (risk-mpc), velocity commands
+        (mvp, orca); none decides nothing."""
+        s, n = self.settings, len(self.scenario.uavs)
+        if self.method == "risk-mpc":
+            alerted = {key[0] for key, up in alert_up.items() if up}
+            for uav in range(n):
+                if uav not in alerted and t - last_alert[uav] >= s.release_s:
+                    plans.pop(uav, None)
+            for uav in sorted(alerted):
+                mine = [(k, r) for k, r in candidates if keys[k][0] == uav]
+                self._plan(t, uav, own, keys, mine, path, rmse, plans, counters)
+        elif self.method in ("mvp", "orca"):
+            for uav in range(n):
+                rows = np.array([k for k, key in enumerate(keys) if key[0] == uav], dtype=int)
+                others = tracked[rows, :6] if len(rows) else np.zeros((0, 6))
+                own_state = own[uav, :6]
+                if self.mvp is not None:
+                    command, conflict = self.mvp.resolve(own_state, others)
+                else:
+                    assert self.orca is not None
+                    preferred = self._route_velocity(own_state, nominal[uav])
+                    command, conflict = self.orca.resolve(own_state, others, preferred)
+                if conflict:
+                    # An alert: the UAV enters resolution (a conflict episode starts).
+                    counters["alerts"] += int(uav not in commands)
+                    if command is not None:
+                        commands[uav] = command
+                    last_alert[uav] = t
+                elif t - last_alert[uav] >= s.release_s:
+                    commands.pop(uav, None)
+
+    def _route_velocity(self, own: FloatArray, nominal: FloatArray) -> FloatArray:
+        """The velocity the route-following law steers to (ORCA's preferred velocity)."""
+        kp = self.settings.tracking_gain
+        wanted: FloatArray = nominal[3:] + math.sqrt(kp) * 0.5 * (nominal[:3] - own[:3])
+        return saturate_velocity(wanted, self.model)
+
+    def _plan(
+        self,
+        t: float,
+        uav: int,
+        own: FloatArray,
+        keys: list[tuple[int, int]],
+        mine: list[tuple[int, int]],
+        path: FloatArray | None,
+        rmse: FloatArray | None,
+        plans: dict[int, tuple[float, FloatArray, FloatArray]],
+        counters: dict[str, int],
+    ) -> None:
+        s, n = self.settings, len(self.scenario.uavs)
+        if path is None or rmse is None:
+            return
+        horizon = self.plan_model.horizon
+        times: FloatArray = t + np.arange(horizon + 1, dtype=np.float64) * self.plan_model.dt_s
+        reference = self.routes.states(times)[uav]
+        chosen: list[tuple[float, FloatArray, FloatArray, FloatArray]] = []
+        for k, r in mine:
+            other = keys[k][1]
+            intruder = path[r, 1]
+            gap = np.linalg.norm(reference[:, :3] - intruder, axis=1)
+            c = int(np.argmin(gap))
+            c = min(max(c, 1), horizon - 1)
+            offset = reference[c, :3] - intruder[c]
+            offset[2] = 0.0
+            miss = float(np.linalg.norm(offset))
+            v_int = (intruder[c + 1] - intruder[c - 1]) / (2 * self.plan_model.dt_s)
+            v_own = reference[c, 3:]
+            if miss >= s.risk_mpc.keep_side_m:
+                side = offset / miss
+            elif other >= n:  # manned: give way
+                side = give_way_side(v_own, v_int, s.risk_mpc.head_on_deg)
+            else:
+                side = self._uav_side(v_own, v_int, s)
+                if side is None:
+                    continue  # the right-hand rule: this UAV stands on
+            spread = rmse[r, 1, 1:]
+            margin = np.clip(self._z * spread, s.risk_mpc.min_margin_m, s.risk_mpc.max_margin_m)
+            separation = max(s.risk_mpc.plan_separation_m, 0.0) + margin
+            chosen.append((float(gap.min()), intruder, side, separation))
+        chosen.sort(key=lambda item: item[0])
+        chosen = chosen[: s.max_intruders]
+        if not chosen:
+            plans.pop(uav, None)
+            return
+        intruders = np.stack([c[1] for c in chosen])
+        sides = np.stack([c[2] for c in chosen])
+        separation = np.stack([c[3] for c in chosen])
+        previous = plans.get(uav)
+        if previous is None:
+            guess = reference[1:, :3]
+        else:
+            made, states, _ = previous
+            offsets = t - made + np.arange(1, horizon + 1) * self.plan_model.dt_s
+            grid = np.arange(horizon + 1) * self.plan_model.dt_s
+            guess = np.column_stack([np.interp(offsets, grid, states[:, d]) for d in range(3)])
+        normals = side_normals(guess, intruders[:, 1:], sides, separation)
+        result = self.planner.plan(own[uav, :6], reference, intruders, separation, normals)  # type: ignore[union-attr]
+        counters["plans"] += 1
+        if not result.ok:
+            counters["failures"] += 1
+            return  # keep the previous plan (or the route)
+        plans[uav] = (t, result.states, result.controls)
+
+    def _uav_side(
+        self, v_own: FloatArray, v_other: FloatArray, s: AirspaceSettings
+    ) -> FloatArray | None:
+        """The side this UAV keeps from another UAV (unit, horizontal), or None to stand on.
+
+        Head-on (or overtaking): both to the right. Crossing: the UAV that has the other
+        on its right gives way and passes behind it; the other passes ahead
+        (``cooperative``) or stands on (``right-hand``)."""
+        a = np.array([v_own[0], v_own[1], 0.0])
+        b = np.array([v_other[0], v_other[1], 0.0])
+        na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+        if na < 1e-6 or nb < 1e-6:
+            return right_of(a if na >= 1e-6 else np.array([1.0, 0.0, 0.0]))
+        angle = math.degrees(math.acos(float(np.clip(a @ b / (na * nb), -1.0, 1.0))))
+        head_on = s.risk_mpc.head_on_deg
+        if angle < head_on or angle > 180.0 - head_on:
+            return right_of(a)
+        # The other comes from the right when it moves leftwards across my track.
+        from_right = float(a[0] * b[1] - a[1] * b[0]) > 0
+        if from_right:
+            behind: FloatArray = -b / nb
+            return behind
+        if s.uav_rule == "right-hand":
+            return None
+        ahead: FloatArray = b / nb
+        return ahead
+
+    # -- control ----------------------------------------------------------------------
+    def _control(
+        self,
+        t: float,
+        state: FloatArray,
+        own: FloatArray,
+        nominal: FloatArray,
+        last_alert: FloatArray,
+        plans: dict[int, tuple[float, FloatArray, FloatArray]],
+        commands: dict[int, FloatArray],
+        counters: dict[str, int],
+    ) -> FloatArray:
+        s = self.settings
+        kp = s.tracking_gain
+        error = nominal - own[:, :6]
+        accel = kp * error[:, :3] + 2 * math.sqrt(kp) * error[:, 3:]
+        grid = np.arange(self.plan_model.horizon + 1) * self.plan_model.dt_s
+        for uav, (made, states, controls) in plans.items():
+            age = t - made
+            target = np.array([np.interp(age, grid, states[:, d]) for d in range(6)])
+            k = min(int(age / self.plan_model.dt_s), len(controls) - 1)
+            gain = s.plan_gain
+            accel[uav] = (
+                controls[k]
+                + gain * (target[:3] - own[uav, :3])
+                + 2 * math.sqrt(gain) * (target[3:] - own[uav, 3:6])
+            )
+        for uav, command in commands.items():
+            accel[uav] = s.velocity_gain * (command - own[uav, 3:6])
+            # Hold the route's height (MVP's and ORCA's resolutions are horizontal here).
+            accel[uav, 2] = kp * error[uav, 2] + 2 * math.sqrt(kp) * error[uav, 5]
+        counters["avoid"] += len(plans) + len(commands)
+        return accel
+
+
+def fly_airspace(
+    scenario: AirspaceScenario, method: str, settings: AirspaceSettings | None = None
+) -> AirspaceResult:
+    """Fly ``scenario`` with ``method`` for every UAV (see :class:`AirspaceRun`)."""
+    return AirspaceRun(scenario, method, settings).run()
+
+
+__all__ = [
+    "AIRSPACE_METHODS",
+    "AirspaceMethod",
+    "AirspaceResult",
+    "AirspaceRun",
+    "AirspaceSettings",
+    "PairEvents",
+    "check_method",
+    "fly_airspace",
+]
