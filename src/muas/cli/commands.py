@@ -40,6 +40,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "muas.cli.simulation_commands:campaign",
         "Run many encounters per noise level and method: Table 3.",
     ),
+    "airspace": (
+        "muas.cli.airspace_command:airspace",
+        "Many UAVs and manned aircraft at once: muas against MVP and ORCA.",
+    ),
     "sample-traffic": (
         "muas.cli.traffic_commands:sample_traffic",
         "Sample manned-aircraft tracks from an MIT LL encounter model.",

@@ -299,8 +299,11 @@ def run_local(
     jobs: int,
     on_row: OnRow,
     function: Callable[[Task], dict[str, Any]] = run_task,
+    failed: Callable[[Task, str], dict[str, Any]] | None = None,
 ) -> None:
-    """A process pool; a task whose worker dies is retried once, then recorded as failed."""
+    """A process pool; a task whose worker dies is retried once, then recorded as failed
+    (``failed``: the row of such a task; default, an encounter run's)."""
+    failed_row = failed or _failed_row
     if jobs <= 1:
         for task in tasks:
             on_row(function(task))
@@ -329,7 +332,7 @@ def run_local(
         for i in broken:
             attempts[i] = attempts.get(i, 0) + 1
             if attempts[i] >= 2:
-                on_row(_failed_row(tasks[i], "worker died twice"))
+                on_row(failed_row(tasks[i], "worker died twice"))
             else:
                 pending.append(i)
         if broken:

@@ -1,0 +1,169 @@
+"""``muas airspace``: many UAVs and manned aircraft at once, muas against the field's methods."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import click
+import pandas as pd
+
+from muas.cli.progress import progress_bar
+from muas.data.io import atomic_directory, check_output_directory
+from muas.data.table import write_table
+from muas.errors import MuasInputError
+from muas.simulation.airspace import AirspaceSettings
+from muas.simulation.airspace_campaign import (
+    AirspaceTask,
+    TrafficSpec,
+    check_methods,
+    method_markdown,
+    method_table,
+    run_airspace_campaign,
+    trajectory_table,
+)
+from muas.simulation.airspace_scenario import UAV_RULES, load_airspace_scenario
+
+MARKER = "airspace.md"
+
+
+@click.command("airspace")
+@click.option(
+    "--scenario",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="A scenario file (TOML, docs/airspace.md); else traffic drawn from the options below.",
+)
+@click.option("--uavs", type=int, default=20, show_default=True, help="UAVs on missions.")
+@click.option("--manned", type=int, default=10, show_default=True, help="Manned aircraft.")
+@click.option("--area", type=float, default=10.0, show_default=True, help="Side of the area, km.")
+@click.option("--duration", type=float, default=1800.0, show_default=True, help="Seconds.")
+@click.option(
+    "--encounter-model",
+    default="fwse-1200exclude",
+    show_default=True,
+    help="Manned traffic model (a shipped name or a file).",
+)
+@click.option(
+    "--methods",
+    default="none,risk-mpc,mvp,orca",
+    show_default=True,
+    help="none, risk-mpc, mvp (BlueSky), orca (RVO2).",
+)
+@click.option("--runs", "n_runs", type=int, default=1, show_default=True, help="Scenarios drawn.")
+@click.option("--seed", type=int, default=0, show_default=True, help="First scenario's seed.")
+@click.option("--noise", type=float, default=2.0, show_default=True, help="Sensor σ, m.")
+@click.option(
+    "--rule",
+    default="cooperative",
+    show_default=True,
+    help=f"Between UAVs: {', '.join(UAV_RULES)}.",
+)
+@click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="Report folder.")
+def airspace(
+    scenario: Path | None,
+    uavs: int,
+    manned: int,
+    area: float,
+    duration: float,
+    encounter_model: str,
+    methods: str,
+    n_runs: int,
+    seed: int,
+    noise: float,
+    rule: str,
+    jobs: int | None,
+    out: Path,
+) -> None:
+    """Fly many UAVs and manned aircraft at once; compare muas with MVP and ORCA.
+
+    Every UAV runs its own safety logic on what its sensors see; every method
+    flies the same scenarios. Writes airspace.md / airspace.csv (the method
+    table), runs.csv (one row per scenario and method), pairs.parquet (every
+    UAV's closest approach to every aircraft) and trajectories-METHOD.parquet
+    (the first scenario at 1 Hz).
+
+    \b
+    Example:
+      muas airspace --uavs 20 --manned 10 --area 10 --duration 1800 --out air/
+      muas airspace --scenario corridor.toml --methods none,risk-mpc --out corridor/
+    """
+    check_output_directory(out, MARKER)
+    method_list = check_methods(methods)
+    if not (math.isfinite(noise) and 0 <= noise <= 100):
+        raise MuasInputError(f"--noise must be in [0, 100] m, got {noise}")
+    if n_runs < 1:
+        raise MuasInputError(f"--runs must be >= 1, got {n_runs}")
+    settings = AirspaceSettings(noise_sigma_m=noise, uav_rule=rule.strip())  # type: ignore[arg-type]
+    given = None
+    traffic = None
+    if scenario is not None:
+        given, _ = load_airspace_scenario(scenario)
+        if n_runs != 1:
+            raise MuasInputError("--runs draws scenarios; a --scenario file is one scenario")
+        title = f"scenario {scenario.name}"
+    else:
+        traffic = TrafficSpec(uavs, manned, area, duration, encounter_model)
+        traffic.draw(seed)  # bad traffic options fail here, once, before any run
+        title = (
+            f"{uavs} UAVs, {manned} manned, {area:g} km × {area:g} km, {duration:g} s, "
+            f"{n_runs} scenario(s) from seed {seed}, σ = {noise:g} m, UAV rule {rule}"
+        )
+    tasks = [
+        AirspaceTask(seed + k, m, settings, traffic, given, keep=k == 0)
+        for k in range(n_runs)
+        for m in method_list
+    ]
+    rows: list[dict[str, Any]] = []
+    workers = jobs or max(1, len(os.sched_getaffinity(0)))
+    with progress_bar("airspace", len(tasks)) as advance:
+
+        def on_row(row: dict[str, Any]) -> None:
+            rows.append(row)
+            advance(1, status=row["method"])
+
+        run_airspace_campaign(tasks, min(workers, len(tasks)), on_row)
+    kept = {row["method"]: row.pop("result") for row in rows if "result" in row}
+    pairs = [
+        {"seed": row["seed"], "method": row["method"], **pair}
+        for row in rows
+        for pair in row.pop("pairs", [])
+    ]
+    order = {m: k for k, m in enumerate(method_list)}
+    frame = pd.DataFrame(rows)
+    frame = frame.assign(_order=frame["method"].map(order)).sort_values(["_order", "seed"])
+    frame = frame.drop(columns="_order").reset_index(drop=True)
+    table = method_table(frame)
+    with atomic_directory(out, MARKER) as tmp:
+        frame.to_csv(tmp / "runs.csv", index=False)
+        table.to_csv(tmp / "airspace.csv", index=False)
+        pd.DataFrame(pairs).to_parquet(tmp / "pairs.parquet", index=False)
+        for method, result in kept.items():
+            write_table(trajectory_table(result), tmp / f"trajectories-{method}.parquet")
+        (tmp / "airspace.json").write_text(
+            json.dumps({"title": title, "methods": list(method_list)}, indent=2) + "\n"
+        )
+        (tmp / MARKER).write_text(method_markdown(table, title))
+    for record in table.to_dict("records"):
+        if not record.get("runs"):
+            click.echo(f"{record['method']:<9} every run failed")
+            continue
+        collisions = int(record["collisions_manned"]) + int(record["collisions_uav"])
+        click.echo(
+            f"{record['method']:<9} NMAC manned {record['nmac_manned_per_fh']:6.2f}/FH "
+            f"({record['nmac_manned']})  UAV–UAV {record['nmac_uav_per_fh']:6.2f}/FH "
+            f"({record['nmac_uav']})  collisions {collisions}  "
+            f"alerts {record['alerts_per_fh']:6.1f}/FH  "
+            f"mean dev. {record['mean_deviation_m']:5.1f} m"
+        )
+    failed = int(frame["error"].notna().sum())
+    if failed:
+        click.echo(f"{failed} run(s) failed with an error; see the error column of runs.csv")
+    click.echo(f"wrote {out / MARKER}")
+
+
+__all__ = ["airspace"]
