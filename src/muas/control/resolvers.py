@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import warnings
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
@@ -112,9 +113,11 @@ class MvpResolver:
         rpz = np.full(n, s.protected_radius_m)
         hpz = np.full(n, s.protected_height_m)
         look = np.full(n, s.lookahead_s)
-        pairs, _, _, _, qdr, dist, _, tcpa, tlos = self._detect(
-            None, traffic, traffic, rpz, hpz, look
-        )
+        with warnings.catch_warnings():  # BlueSky's detection uses numpy.matrix
+            warnings.simplefilter("ignore", PendingDeprecationWarning)
+            pairs, _, _, _, qdr, dist, _, tcpa, tlos = self._detect(
+                None, traffic, traffic, rpz, hpz, look
+            )
         conf = SimpleNamespace(rpz=rpz, hpz=hpz, dtlookahead=look)
         dv = np.zeros(3)
         found = False
@@ -122,7 +125,8 @@ class MvpResolver:
             if a != "0":
                 continue  # the UAV resolves its own conflicts only
             found = True
-            dv_mvp, _ = self._mvp(self._self, traffic, traffic, conf, q, d, tc, tl, 0, int(b))
+            with np.errstate(invalid="ignore", divide="ignore"):  # its unused vertical part
+                dv_mvp, _ = self._mvp(self._self, traffic, traffic, conf, q, d, tc, tl, 0, int(b))
             dv_mvp = np.asarray(dv_mvp, dtype=float)
             dv_mvp[2] *= 0.5  # as MVP.resolve (cooperative vertical halving; unused here)
             dv -= dv_mvp

@@ -641,14 +641,15 @@ class AirspaceRun:
             miss = float(np.linalg.norm(offset))
             v_int = (intruder[c + 1] - intruder[c - 1]) / (2 * self.plan_model.dt_s)
             v_own = reference[c, 3:]
-            if miss >= s.risk_mpc.keep_side_m:
-                side = offset / miss
-            elif other >= n:  # manned: give way
+            if other >= n:  # manned: give way
                 side = give_way_side(v_own, v_int, s.risk_mpc.head_on_deg)
             else:
-                side = self._uav_side(v_own, v_int, s)
-                if side is None:
+                rule_side = self._uav_side(v_own, v_int, s)
+                if rule_side is None:
                     continue  # the right-hand rule: this UAV stands on
+                side = rule_side
+            if miss >= s.risk_mpc.keep_side_m:
+                side = offset / miss  # already passing clear: widen the miss on its side
             spread = rmse[r, 1, 1:]
             margin = np.clip(self._z * spread, s.risk_mpc.min_margin_m, s.risk_mpc.max_margin_m)
             separation = max(s.risk_mpc.plan_separation_m, 0.0) + margin
