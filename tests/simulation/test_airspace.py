@@ -268,6 +268,6 @@ def test_bad_options_exit_2(
 
 def test_overlapping_starts_are_refused() -> None:
     route = np.array([[500.0, 500.0, 100.0], [900.0, 500.0, 100.0]])
-    twin = UavMission(route + [30.0, 0.0, 0.0], 20.0)
+    twin = UavMission(route + np.array([30.0, 0.0, 0.0]), 20.0)
     with pytest.raises(MuasInputError, match="UAV 0 and UAV 1 start 30 m apart"):
         AirspaceScenario(2000.0, 10.0, (UavMission(route, 20.0), twin), ()).check()
