@@ -339,6 +339,43 @@ def _simulation_campaign(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
     }
 
 
+AIRSPACE_DENSITY_PER_KM2 = 0.3
+"""Aircraft per km² of the airspace bench: the issue's 20 UAVs and 10 manned in 10 × 10 km."""
+
+
+def _airspace_case(n_aircraft: int) -> BenchCase:
+    """One 10 Hz step of an airspace with ``n_aircraft`` (2/3 UAVs running ``risk-mpc``, 1/3
+    manned), at the density of 30 aircraft in 100 km² (the area grows with n)."""
+
+    def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
+        from muas.simulation.airspace import fly_airspace
+        from muas.simulation.airspace_scenario import generate_scenario
+
+        n_uavs = max(1, round(2 * n_aircraft / 3))
+        n_manned = n_aircraft - n_uavs
+        area_km = float(np.sqrt(n_aircraft / AIRSPACE_DENSITY_PER_KM2))
+        duration = 20.0 if quick else 40.0
+        scenario = generate_scenario(n_uavs, n_manned, area_km, duration, seed=0)
+
+        def operation() -> object:
+            result = fly_airspace(scenario, "risk-mpc")
+            times: FloatArray = result.step_time_s
+            return times
+
+        return operation, {
+            "uavs": n_uavs,
+            "manned": n_manned,
+            "area_km": round(area_km, 2),
+            "simulated_s": duration,
+            "note": "per 0.1 s step, every sensor, track, monitor (forecast + TDC at 1 Hz, "
+            "the first 10 s without) and plan; real time needs a mean step <= 100 ms",
+        }
+
+    return BenchCase(
+        f"airspace.step.{n_aircraft}", setup, repeats=1, quick_repeats=1, warmup=0, self_timed=True
+    )
+
+
 def all_cases() -> list[BenchCase]:
     """Every benchmark case muas has, in pipeline order."""
     return [
@@ -382,4 +419,5 @@ def all_cases() -> list[BenchCase]:
         BenchCase(
             "simulation.campaign", _simulation_campaign, repeats=2, quick_repeats=1, warmup=0
         ),
+        *[_airspace_case(n) for n in (10, 100, 300, 1000)],
     ]

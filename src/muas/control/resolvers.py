@@ -69,8 +69,14 @@ def _quiet_import(module: str) -> Any:
     """Import a module whose import prints (BlueSky's does), capturing what it prints."""
     import importlib
 
-    with contextlib.redirect_stdout(io.StringIO()):
-        return importlib.import_module(module)
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            return importlib.import_module(module)
+    except ImportError:
+        raise MuasInputError(
+            f"the mvp and orca methods need {module.split('.')[0]}: "
+            "pip install -c constraints.txt -e '.[airspace]'"
+        ) from None
 
 
 class MvpResolver:

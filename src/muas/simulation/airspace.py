@@ -183,6 +183,8 @@ class AirspaceResult:
     """Pair assessments proved apart (P = 0 without sampling)."""
     screened_pairs: int = 0
     """Pair assessments that went through the screening pass (``screen_trials``)."""
+    step_time_s: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """(T+1,) wall time of each step (every sensor, track, monitor and controller), s."""
 
     @property
     def flight_hours(self) -> float:
@@ -213,6 +215,12 @@ class AirspaceResult:
                 "plan_failures": self.plan_failures,
                 "wall_s": self.wall_s,
                 "real_time_factor": self.scenario.duration_s / max(self.wall_s, 1e-9),
+                "median_step_ms": float(np.median(self.step_time_s) * 1e3)
+                if len(self.step_time_s)
+                else None,
+                "max_step_ms": float(np.max(self.step_time_s) * 1e3)
+                if len(self.step_time_s)
+                else None,
                 "assessed_pairs": self.assessed_pairs,
                 "pruned_pairs": self.pruned_pairs,
                 "screened_pairs": self.screened_pairs,
@@ -320,7 +328,9 @@ class AirspaceRun:
         flights = sc.manned
         starts = np.array([f.start_step for f in flights], dtype=np.int64)
         ends = np.array([f.end_step for f in flights], dtype=np.int64)
+        step_times = np.zeros(steps + 1)
         for i in range(steps + 1):
+            step_started = time.perf_counter()
             t = i * dt
             nominal = self.routes.states(t)
             state_hist[i], nominal_hist[i] = state[:, :3], nominal[:, :3]
@@ -373,6 +383,7 @@ class AirspaceRun:
                 nxt[:, 3:] += process_rng.normal(0.0, model.velocity_noise_mps, (n, 3))
             nxt[:, 3:] = saturate_velocity(nxt[:, 3:], model)
             state = nxt
+            step_times[i] = time.perf_counter() - step_started
         return AirspaceResult(
             method=self.method,
             settings=s,
@@ -388,6 +399,7 @@ class AirspaceRun:
             assessed_pairs=counters["mc"],
             pruned_pairs=counters["pruned"],
             screened_pairs=counters["screened"],
+            step_time_s=step_times,
         )
 
     def _name(self, aircraft: int) -> str:
