@@ -26,6 +26,7 @@ def test_warmup_then_repeats_and_ordered_statistics() -> None:
 def test_names_are_dotted_stage_first_and_unique() -> None:
     names = [c.name for c in all_cases()]
     assert len(names) == len(set(names))
-    stages = {"data", "prediction", "risk", "control", "simulation"}
+    # The stages, and the airspace simulation's own (its cases are named as the issue asks).
+    stages = {"data", "prediction", "risk", "control", "simulation", "airspace"}
     assert all(name.split(".")[0] in stages for name in names)
     assert [c.name for c in select_cases(all_cases(), ["data.adsb"])] == ["data.adsb.import"]

@@ -38,6 +38,7 @@ def muas(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str
         "bench",
         "demo",
         "sample-traffic",
+        "airspace",
     ],
 )
 def test_every_command_has_help_with_an_example(command: str) -> None:
