@@ -193,7 +193,9 @@ count = 2
 """
 
 
-def test_a_scenario_file_flies_on_the_command_line(tmp_path: Path) -> None:
+def test_a_scenario_file_flies_on_the_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = tmp_path / "air.toml"
     path.write_text(GOOD)
     scenario, _ = load_airspace_scenario(path)
@@ -222,6 +224,28 @@ def test_a_scenario_file_flies_on_the_command_line(tmp_path: Path) -> None:
     assert set(pairs["method"]) <= {"none", "risk-mpc"}
     assert (out / "trajectories-risk-mpc.parquet").exists()
     assert "| none |" in (out / "airspace.md").read_text()
+    # The same command resumes from the checkpoint (nothing flown again); other settings
+    # on the same folder are refused.
+    command = [
+        "airspace",
+        "--scenario",
+        str(path),
+        "--methods",
+        "none,risk-mpc",
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+    ]
+    with pytest.raises(SystemExit) as exit_info:
+        main(command)
+    assert exit_info.value.code == 0
+    assert "resuming: 2 run(s) already done, 0 to fly" in capsys.readouterr().err
+    pd.testing.assert_frame_equal(pd.read_csv(out / "airspace.csv"), table)
+    with pytest.raises(SystemExit) as exit_info:
+        main([*command, "--noise", "1"])
+    assert exit_info.value.code == 2
+    assert "holds an airspace campaign with other settings" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
+import shutil
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +15,7 @@ import click
 import pandas as pd
 
 from muas.cli.progress import progress_bar
-from muas.data.io import atomic_directory, check_output_directory
+from muas.data.io import atomic_path, check_output_directory
 from muas.data.table import write_table
 from muas.errors import MuasInputError
 from muas.simulation.airspace import AirspaceSettings
@@ -26,8 +29,13 @@ from muas.simulation.airspace_campaign import (
     trajectory_table,
 )
 from muas.simulation.airspace_scenario import UAV_RULES, load_airspace_scenario
+from muas.simulation.campaign import _json_default
 
-MARKER = "airspace.md"
+REPORT = "airspace.md"
+
+MARKER = "airspace.json"
+"""Claims the folder for one campaign (its settings); the same command resumes it."""
+CHECKPOINT = "runs.checkpoint.jsonl"
 
 
 @click.command("airspace")
@@ -64,6 +72,7 @@ MARKER = "airspace.md"
 )
 @click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Report folder.")
+@click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def airspace(
     scenario: Path | None,
     uavs: int,
@@ -78,6 +87,7 @@ def airspace(
     rule: str,
     jobs: int | None,
     out: Path,
+    fresh: bool,
 ) -> None:
     """Fly many UAVs and manned aircraft at once; compare muas with MVP and ORCA.
 
@@ -85,7 +95,8 @@ def airspace(
     flies the same scenarios. Writes airspace.md / airspace.csv (the method
     table), runs.csv (one row per scenario and method), pairs.parquet (every
     UAV's closest approach to every aircraft) and trajectories-METHOD.parquet
-    (the first scenario at 1 Hz).
+    (the first scenario at 1 Hz). Runs are checkpointed as they finish; the same
+    command on the same OUT resumes without redoing finished runs.
 
     \b
     Example:
@@ -113,41 +124,65 @@ def airspace(
             f"{uavs} UAVs, {manned} manned, {area:g} km × {area:g} km, {duration:g} s, "
             f"{n_runs} scenario(s) from seed {seed}, σ = {noise:g} m, UAV rule {rule}"
         )
+    fingerprint = json.loads(
+        json.dumps(
+            {
+                "title": title,
+                "methods": list(method_list),
+                "settings": asdict(settings),
+                "traffic": None if traffic is None else asdict(traffic),
+                "scenario": None if scenario is None else _digest(scenario),
+            },
+            default=str,
+        )
+    )
+    _prepare(out, fingerprint, fresh)
+    done = {(row["seed"], row["method"]): row for row in _read_checkpoint(out / CHECKPOINT)}
     tasks = [
         AirspaceTask(seed + k, m, settings, traffic, given, keep=k == 0)
         for k in range(n_runs)
         for m in method_list
+        if (seed + k, m) not in done
     ]
-    rows: list[dict[str, Any]] = []
+    if done:
+        click.echo(f"resuming: {len(done)} run(s) already done, {len(tasks)} to fly", err=True)
     workers = jobs or max(1, len(os.sched_getaffinity(0)))
-    with progress_bar("airspace", len(tasks)) as advance:
+    with (
+        progress_bar("airspace", len(tasks)) as advance,
+        (out / CHECKPOINT).open("a", encoding="utf-8") as sink,
+    ):
 
         def on_row(row: dict[str, Any]) -> None:
-            rows.append(row)
+            result = row.pop("result", None)
+            if result is not None:  # the first scenario's trajectories, written at once
+                write_table(trajectory_table(result), out / f"trajectories-{row['method']}.parquet")
+            sink.write(json.dumps(row, default=_json_default) + "\n")
+            sink.flush()
+            os.fsync(sink.fileno())
+            done[(row["seed"], row["method"])] = row
             advance(1, status=row["method"])
 
-        run_airspace_campaign(tasks, min(workers, len(tasks)), on_row)
-    kept = {row["method"]: row.pop("result") for row in rows if "result" in row}
+        if tasks:
+            run_airspace_campaign(tasks, min(workers, len(tasks)), on_row)
+    rows = [dict(row) for row in done.values()]
     pairs = [
         {"seed": row["seed"], "method": row["method"], **pair}
         for row in rows
-        for pair in row.pop("pairs", [])
+        for pair in row.pop("pairs", None) or []
     ]
     order = {m: k for k, m in enumerate(method_list)}
     frame = pd.DataFrame(rows)
     frame = frame.assign(_order=frame["method"].map(order)).sort_values(["_order", "seed"])
     frame = frame.drop(columns="_order").reset_index(drop=True)
     table = method_table(frame)
-    with atomic_directory(out, MARKER) as tmp:
-        frame.to_csv(tmp / "runs.csv", index=False)
-        table.to_csv(tmp / "airspace.csv", index=False)
-        pd.DataFrame(pairs).to_parquet(tmp / "pairs.parquet", index=False)
-        for method, result in kept.items():
-            write_table(trajectory_table(result), tmp / f"trajectories-{method}.parquet")
-        (tmp / "airspace.json").write_text(
-            json.dumps({"title": title, "methods": list(method_list)}, indent=2) + "\n"
-        )
-        (tmp / MARKER).write_text(method_markdown(table, title))
+    with atomic_path(out / "runs.csv") as tmp:
+        frame.to_csv(tmp, index=False)
+    with atomic_path(out / "airspace.csv") as tmp:
+        table.to_csv(tmp, index=False)
+    with atomic_path(out / "pairs.parquet") as tmp:
+        pd.DataFrame(pairs).to_parquet(tmp, index=False)
+    with atomic_path(out / REPORT) as tmp:
+        tmp.write_text(method_markdown(table, title), encoding="utf-8")
     for record in table.to_dict("records"):
         if not record.get("runs"):
             click.echo(f"{record['method']:<9} every run failed")
@@ -163,7 +198,41 @@ def airspace(
     failed = int(frame["error"].notna().sum())
     if failed:
         click.echo(f"{failed} run(s) failed with an error; see the error column of runs.csv")
-    click.echo(f"wrote {out / MARKER}")
+    click.echo(f"wrote {out / REPORT}")
+
+
+def _digest(path: Path) -> str:
+    """The scenario file's content (a changed file is a different campaign)."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _prepare(out: Path, fingerprint: dict[str, Any], fresh: bool) -> None:
+    """Claim ``out`` for this campaign, or check that it already is (else exit 2)."""
+    marker = out / MARKER
+    if fresh and marker.exists():
+        shutil.rmtree(out)
+    if marker.exists():
+        previous = json.loads(marker.read_text(encoding="utf-8"))
+        if previous != fingerprint:
+            raise MuasInputError(
+                f"{out} holds an airspace campaign with other settings; give a new --out or --fresh"
+            )
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(marker) as tmp:
+        tmp.write_text(json.dumps(fingerprint, indent=2) + "\n", encoding="utf-8")
+
+
+def _read_checkpoint(path: Path) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    if not path.exists():
+        return rows
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue  # a line cut by an interruption: that run is flown again
+    return rows
 
 
 __all__ = ["airspace"]
