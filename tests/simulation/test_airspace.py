@@ -295,3 +295,35 @@ def test_overlapping_starts_are_refused() -> None:
     twin = UavMission(route + np.array([30.0, 0.0, 0.0]), 20.0)
     with pytest.raises(MuasInputError, match="UAV 0 and UAV 1 start 30 m apart"):
         AirspaceScenario(2000.0, 10.0, (UavMission(route, 20.0), twin), ()).check()
+
+
+@pytest.mark.slow
+def test_ray_flies_the_same_airspace_rows_as_the_local_pool(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    path = tmp_path / "air.toml"
+    path.write_text(GOOD)
+    tables = {}
+    for executor in ("local", "ray"):
+        out = tmp_path / executor
+        with pytest.raises(SystemExit) as exit_info:
+            main(
+                [
+                    "airspace",
+                    "--scenario",
+                    str(path),
+                    "--methods",
+                    "none,mvp",
+                    "--jobs",
+                    "1",
+                    "--executor",
+                    executor,
+                    "--out",
+                    str(out),
+                ]
+            )
+        assert exit_info.value.code == 0
+        runs = pd.read_csv(out / "runs.csv")
+        tables[executor] = runs.drop(
+            columns=["wall_s", "real_time_factor", "median_step_ms", "max_step_ms"]
+        )
+    pd.testing.assert_frame_equal(tables["local"], tables["ray"])

@@ -71,6 +71,8 @@ CHECKPOINT = "runs.checkpoint.jsonl"
     help=f"Between UAVs: {', '.join(UAV_RULES)}.",
 )
 @click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
+@click.option("--address", default=None, help="Ray cluster address (default: start a local one).")
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Report folder.")
 @click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def airspace(
@@ -86,6 +88,8 @@ def airspace(
     noise: float,
     rule: str,
     jobs: int | None,
+    executor: str,
+    address: str | None,
     out: Path,
     fresh: bool,
 ) -> None:
@@ -163,7 +167,7 @@ def airspace(
             advance(1, status=row["method"])
 
         if tasks:
-            run_airspace_campaign(tasks, min(workers, len(tasks)), on_row)
+            run_airspace_campaign(tasks, min(workers, len(tasks)), on_row, executor, address)
     rows = [dict(row) for row in done.values()]
     pairs = [
         {"seed": row["seed"], "method": row["method"], **pair}

@@ -28,7 +28,7 @@ from muas.data.table import TrajectoryTable
 from muas.errors import MuasInputError
 from muas.simulation.airspace import AirspaceResult, AirspaceSettings, check_method, fly_airspace
 from muas.simulation.airspace_scenario import AirspaceScenario, generate_scenario
-from muas.simulation.campaign import run_local
+from muas.simulation.campaign import run_local, run_ray
 
 log = logging.getLogger(__name__)
 
@@ -105,10 +105,20 @@ def _failed(task: AirspaceTask, error: str) -> dict[str, Any]:
 
 
 def run_airspace_campaign(
-    tasks: Sequence[AirspaceTask], jobs: int, on_row: Callable[[dict[str, Any]], None]
+    tasks: Sequence[AirspaceTask],
+    jobs: int,
+    on_row: Callable[[dict[str, Any]], None],
+    executor: str = "local",
+    address: str | None = None,
 ) -> None:
-    """Fly the tasks on ``jobs`` worker processes (1: in this process)."""
-    run_local(tasks, jobs, on_row, fly_task, failed=_failed)  # type: ignore[arg-type]
+    """Fly the tasks on ``jobs`` worker processes (1: in this process), or as Ray tasks on
+    the cluster at ``address`` (the encounter campaigns' executors)."""
+    if executor == "ray":
+        run_ray(tasks, jobs, address, on_row, fly_task, failed=_failed)  # type: ignore[arg-type]
+    elif executor == "local":
+        run_local(tasks, jobs, on_row, fly_task, failed=_failed)  # type: ignore[arg-type]
+    else:
+        raise MuasInputError(f"unknown executor {executor!r} (local, ray)")
 
 
 def poisson_interval(count: int, exposure: float, level: float = 0.95) -> tuple[float, float]:

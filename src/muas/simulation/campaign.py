@@ -339,11 +339,20 @@ def run_local(
             log.warning("a worker died; retrying %d run(s)", len(pending))
 
 
-def run_ray(tasks: Sequence[Task], jobs: int, address: str | None, on_row: OnRow) -> None:
+def run_ray(
+    tasks: Sequence[Task],
+    jobs: int,
+    address: str | None,
+    on_row: OnRow,
+    function: Callable[[Task], dict[str, Any]] = run_task,
+    failed: Callable[[Task, str], dict[str, Any]] | None = None,
+) -> None:
     """Ray tasks (a running cluster at ``address``, else a local one with ``jobs`` CPUs).
 
-    Ray retries a task once when its worker dies (``max_retries=1``).
+    Ray retries a task once when its worker dies (``max_retries=1``); ``function`` and
+    ``failed`` as in :func:`run_local`.
     """
+    failed_row = failed or _failed_row
     try:
         import ray
     except ImportError as error:  # an optional dependency
@@ -360,7 +369,7 @@ def run_ray(tasks: Sequence[Task], jobs: int, address: str | None, on_row: OnRow
         else:
             ray.init(num_cpus=max(jobs, 1), **kwargs)
     try:
-        remote = ray.remote(max_retries=1, retry_exceptions=False)(run_task)
+        remote = ray.remote(max_retries=1, retry_exceptions=False)(function)
         refs = {remote.remote(task): task for task in tasks}
         remaining = list(refs)
         while remaining:
@@ -369,7 +378,7 @@ def run_ray(tasks: Sequence[Task], jobs: int, address: str | None, on_row: OnRow
                 try:
                     on_row(ray.get(ref))
                 except ray.exceptions.RayError as error:
-                    on_row(_failed_row(refs[ref], f"worker died twice: {type(error).__name__}"))
+                    on_row(failed_row(refs[ref], f"worker died twice: {type(error).__name__}"))
     finally:
         if started_here:
             ray.shutdown()
