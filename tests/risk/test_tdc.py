@@ -186,3 +186,8 @@ def test_pairs_proved_apart_have_exactly_zero_risk(rule: str, joint_kind: str) -
     assert np.all(estimate.p_step[apart] == 0.0)
     assert 0.3 * n < apart.sum() < n  # most far pairs proved apart, never all
     assert np.all(~apart[estimate.p_total > 0])
+    # The bound is the kernel's own (its level-pair mask, all pairs of levels).
+    from muas.risk.tdc import _candidates
+
+    possible, _ = _candidates(*estimator._cones(path_a, rmse, path_b, rmse), estimator.settings)
+    np.testing.assert_array_equal(apart, ~possible.reshape(n, -1).any(axis=1))

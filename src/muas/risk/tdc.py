@@ -420,6 +420,22 @@ class TdcEstimator:
         if n_pairs == 0:
             return np.zeros(0, dtype=bool)
         flat_a, flat_b = self._cones(path_a, rmse_a, path_b, rmse_b)
-        possible, _ = _candidates(flat_a, flat_b, self.settings)
+        if self.settings.rule == "time-aligned":
+            # The kernel's bound on the level diagonal only (the (B, N, N) level-pair mask of
+            # ``_candidates`` is all False off it under this rule).
+            limit = self.settings.separation_m
+            relative = np.concatenate(
+                [
+                    (flat_a.vertex - flat_b.vertex)[:, None],
+                    level_centres(flat_a) - level_centres(flat_b),
+                ],
+                axis=1,
+            )
+            gap = np.sqrt(segment_distance_sq(relative[:, :-1], relative[:, 1:]))
+            level_reach = flat_a.radius + flat_b.radius
+            previous = np.concatenate([np.zeros_like(level_reach[:, :1]), level_reach[:, :-1]], 1)
+            possible = gap - np.maximum(level_reach, previous) < limit
+        else:
+            possible, _ = _candidates(flat_a, flat_b, self.settings)
         result: NDArray[np.bool_] = np.logical_not(possible.reshape(n_pairs, -1).any(axis=1))
         return result
