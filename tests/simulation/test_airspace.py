@@ -134,7 +134,7 @@ def test_the_same_seed_gives_the_same_run() -> None:
     scenario = generate_scenario(3, 2, 3.0, 40.0, seed=1)
     a = fly_airspace(scenario, "risk-mpc").summary()
     b = fly_airspace(scenario, "risk-mpc").summary()
-    for key in ("wall_s", "real_time_factor"):
+    for key in ("wall_s", "real_time_factor", "median_step_ms", "max_step_ms"):
         a.pop(key), b.pop(key)
     assert a == b
 

@@ -524,7 +524,8 @@ class AirspaceRun:
         rmse = rmse.reshape(len(ready), 2, -1)
         apart = self.estimator.impossible(path[:, 0], rmse[:, 0], path[:, 1], rmse[:, 1])
         p_total = np.zeros(len(ready))
-        risky = np.flatnonzero(~apart)
+        possible = np.flatnonzero(~apart)  # every pair that can conflict: the plan's intruders
+        risky = possible
         counters["pruned"] += int(apart.sum())
         if len(risky) and s.screen_trials:
             first = self.screen.estimate(
@@ -553,7 +554,7 @@ class AirspaceRun:
             alert_up[key] = up
             if up:
                 last_alert[key[0]] = t
-        candidates = [(ready[int(r)], int(r)) for r in risky]
+        candidates = [(ready[int(r)], int(r)) for r in possible]
         self._decide(
             t,
             own,
@@ -591,10 +592,19 @@ class AirspaceRun:
         s, n = self.settings, len(self.scenario.uavs)
         if self.method == "risk-mpc":
             alerted = {key[0] for key, up in alert_up.items() if up}
+            closing = set()
+            for k, _ in candidates:
+                uav = keys[k][0]
+                relative = tracked[k, :3] - own[uav, :3]
+                if float(relative @ (tracked[k, 3:6] - own[uav, 3:6])) < 0.0:
+                    closing.add(uav)
             for uav in range(n):
-                if uav not in alerted and t - last_alert[uav] >= s.release_s:
+                # Back to the route once no alert has been up for release_s and the UAV is
+                # closing on no aircraft that can still conflict (the monitor's rule).
+                quiet = t - last_alert[uav] >= s.release_s
+                if uav not in alerted and quiet and uav not in closing:
                     plans.pop(uav, None)
-            for uav in sorted(alerted):
+            for uav in sorted(alerted | set(plans)):
                 mine = [(k, r) for k, r in candidates if keys[k][0] == uav]
                 self._plan(t, uav, own, keys, mine, path, rmse, plans, counters)
         elif self.method in ("mvp", "orca"):
