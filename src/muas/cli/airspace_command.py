@@ -126,12 +126,14 @@ def airspace(
         traffic.draw(seed)  # bad traffic options fail here, once, before any run
         title = (
             f"{uavs} UAVs, {manned} manned, {area:g} km × {area:g} km, {duration:g} s, "
-            f"{n_runs} scenario(s) from seed {seed}, σ = {noise:g} m, UAV rule {rule}"
+            f"σ = {noise:g} m, UAV rule {rule}"
         )
+    # Not the number of scenarios: the same command with a larger --runs adds scenarios.
     fingerprint = json.loads(
         json.dumps(
             {
                 "title": title,
+                "first_seed": seed,
                 "methods": list(method_list),
                 "settings": asdict(settings),
                 "traffic": None if traffic is None else asdict(traffic),
@@ -141,7 +143,12 @@ def airspace(
         )
     )
     _prepare(out, fingerprint, fresh)
-    done = {(row["seed"], row["method"]): row for row in _read_checkpoint(out / CHECKPOINT)}
+    wanted = {(seed + k, m) for k in range(n_runs) for m in method_list}
+    done = {
+        (row["seed"], row["method"]): row
+        for row in _read_checkpoint(out / CHECKPOINT)
+        if (row["seed"], row["method"]) in wanted
+    }
     tasks = [
         AirspaceTask(seed + k, m, settings, traffic, given, keep=k == 0)
         for k in range(n_runs)
@@ -186,7 +193,8 @@ def airspace(
     with atomic_path(out / "pairs.parquet") as tmp:
         pd.DataFrame(pairs).to_parquet(tmp, index=False)
     with atomic_path(out / REPORT) as tmp:
-        tmp.write_text(method_markdown(table, title), encoding="utf-8")
+        scenarios = f"{n_runs} scenario(s) from seed {seed}" if scenario is None else "1 scenario"
+        tmp.write_text(method_markdown(table, f"{title}, {scenarios}"), encoding="utf-8")
     for record in table.to_dict("records"):
         if not record.get("runs"):
             click.echo(f"{record['method']:<9} every run failed")
