@@ -43,6 +43,7 @@ from muas.pipeline.files import write_text
 from muas.pipeline.stages import (
     Progress,
     adsb_stage,
+    airspace_stage,
     avoidance_stage,
     campaign_stage,
     daa_stage,
@@ -52,7 +53,13 @@ from muas.pipeline.stages import (
     risk_stage,
 )
 from muas.prediction.pipeline import TrainingPlan
-from muas.reporting.demo_page import DaaResults, DemoPage, PredictionExample, demo_report_html
+from muas.reporting.demo_page import (
+    AirspaceView,
+    DaaResults,
+    DemoPage,
+    PredictionExample,
+    demo_report_html,
+)
 from muas.reporting.tables import table2_markdown, table3_markdown
 from muas.risk import Cones, TdcSettings
 from muas.safety import NOISE_SIGMA_M
@@ -63,12 +70,15 @@ from muas.simulation import (
     paired_counts,
     parse_method,
 )
+from muas.simulation.airspace_campaign import TrafficSpec
 from muas.simulation.suites import DEFAULT_ENCOUNTER_MODEL, TrafficSuiteSettings, traffic_suite
 from muas.simulation.wiring import SimulationSettings, with_tdc
 
 log = logging.getLogger("muas")
 Stage = Callable[[str], None]
-STAGES = 8
+STAGES = 9
+AIRSPACE_METHODS = ("none", "risk-mpc")
+"""The demo's airspace methods (MVP and ORCA need the airspace extra; docs/airspace.md)."""
 
 
 @dataclass(frozen=True)
@@ -97,6 +107,10 @@ class DemoSettings:
     """Its methods; ``none`` (the risk ratios' reference) must be among them."""
     trials: int = 1000
     """TDC Monte Carlo trials (paper: 1000)."""
+    airspace: TrafficSpec = field(
+        default_factory=lambda: TrafficSpec(n_uavs=6, n_manned=3, area_km=4.0, duration_s=180.0)
+    )
+    """The shared airspace flown by ``none`` and ``risk-mpc`` (docs/airspace.md)."""
     jobs: int = field(default_factory=lambda: max(1, len(os.sched_getaffinity(0))))
     """Campaign worker processes (does not change the result)."""
 
@@ -133,7 +147,7 @@ def run_demo(
     announce = stage or (lambda name: log.info("%s", name))
     out = settings.out_dir
     if fresh and out.exists():
-        for name in (".cache", "campaign", "daa", "run", "models", "figures"):
+        for name in (".cache", "campaign", "daa", "run", "models", "figures", "airspace"):
             shutil.rmtree(out / name, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     cache = StageCache(out)
@@ -300,8 +314,42 @@ def run_demo(
     )
     lines += [*daa_summary(daa), ""]
 
-    # 8. report ---------------------------------------------------------------------------------
-    announce(f"8/{STAGES} writing report.html")
+    # 8. shared airspace ---------------------------------------------------------------------
+    spec = settings.airspace
+    airspace_dir = out / "airspace"
+    key = cache.key("airspace", asdict(spec), settings.seed, settings.trials)
+    record = cache.load(
+        "airspace",
+        key,
+        [airspace_dir / "airspace.csv", airspace_dir / "trajectories-risk-mpc.parquet"],
+    )
+    airspace_title = (
+        f"{spec.n_uavs} UAVs and {spec.n_manned} manned aircraft (MIT LL encounter model "
+        f"{spec.model}) in {spec.area_km:g} km × {spec.area_km:g} km for {spec.duration_s:g} s"
+    )
+    if begin(8, f"flying a shared airspace: {airspace_title}", record):
+        record = airspace_stage(
+            airspace_dir, spec, AIRSPACE_METHODS, settings.seed, settings.trials
+        )
+        cache.store("airspace", key, record)
+    airspace_table = pd.read_csv(airspace_dir / "airspace.csv")
+    airspace = AirspaceView(
+        table=airspace_table,
+        trajectories=read_table(airspace_dir / "trajectories-risk-mpc.parquet").frame,
+        title=airspace_title[0].upper() + airspace_title[1:],
+    )
+    lines += ["## Shared airspace", "", f"- {airspace_title}"]
+    for row in airspace_table.to_dict("records"):
+        lines.append(
+            f"- {row['method']}: NMAC with manned {int(row['nmac_manned'])}, between UAVs "
+            f"{int(row['nmac_uav'])}, collisions "
+            f"{int(row['collisions_manned']) + int(row['collisions_uav'])}, alerts "
+            f"{row['alerts_per_fh']:.1f} per flight hour"
+        )
+    lines.append("")
+
+    # 9. report ---------------------------------------------------------------------------------
+    announce(f"9/{STAGES} writing report.html")
     page = demo_page(
         out,
         settings,
@@ -314,6 +362,7 @@ def run_demo(
         tdc,
         simulation,
         daa,
+        airspace,
     )
     report_path = write_text(out / "report.html", demo_report_html(page))
     summary = write_text(out / "summary.md", "\n".join(lines) + "\n")
@@ -367,6 +416,7 @@ def demo_page(
     tdc: TdcSettings,
     simulation: SimulationSettings,
     daa: DaaResults | None = None,
+    airspace: AirspaceView | None = None,
 ) -> DemoPage:
     """The page's content, read back from the stages' files under ``out``."""
     examples = np.load(out / "report_data" / "prediction.npz")
@@ -419,6 +469,7 @@ def demo_page(
         settings=report_settings(settings, tdc, simulation),
         pngs=sorted(str(p.relative_to(out)) for p in (out / "figures").glob("*.png")),
         daa=daa,
+        airspace=airspace,
     )
 
 

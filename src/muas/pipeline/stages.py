@@ -39,6 +39,8 @@ from muas.risk import TdcEstimator, TdcSettings
 from muas.risk.encounter import cones_at, encounter_risk
 from muas.safety import NOISE_SIGMA_M
 from muas.simulation import CampaignSettings, EncounterSampler, paired_counts, run_campaign, table3
+from muas.simulation.airspace import AirspaceSettings, fly_airspace
+from muas.simulation.airspace_campaign import TrafficSpec, method_table, trajectory_table
 from muas.simulation.daa import daa_markdown, daa_table, risk_ratio_convergence, risk_reliability
 from muas.simulation.methods import in_loop_predictor, parse_method
 from muas.simulation.run import record_table, simulate
@@ -305,4 +307,25 @@ def daa_stage(
     write_text(
         folder / "daa.md", daa_markdown(daa, scores, reliability, campaign.suite_name, (note,))
     )
+    return {}
+
+
+def airspace_stage(
+    folder: Path, traffic: TrafficSpec, methods: tuple[str, ...], seed: int, trials: int
+) -> dict[str, Any]:
+    """One shared airspace flown by every method (``muas airspace``'s runs, in this
+    process): ``airspace.csv`` (the method table) and ``trajectories-risk-mpc.parquet``."""
+    scenario = traffic.draw(seed)
+    settings = AirspaceSettings(
+        tdc=TdcSettings(rule="time-aligned", joint="event", trials=trials),
+        screen_trials=min(100, trials),
+    )
+    rows = []
+    folder.mkdir(parents=True, exist_ok=True)
+    for method in methods:
+        result = fly_airspace(scenario, method, settings)
+        rows.append({**result.summary(), "seed": seed, "error": None})
+        if method == "risk-mpc":
+            write_table(trajectory_table(result), folder / "trajectories-risk-mpc.parquet")
+    write_csv(method_table(pd.DataFrame(rows)), folder / "airspace.csv")
     return {}

@@ -96,6 +96,71 @@ class DemoPage:
     """Static figures to link, relative to the page."""
     daa: DaaResults | None = None
     """The detect-and-avoid campaign; its section is left out when None."""
+    airspace: AirspaceView | None = None
+    """The shared-airspace run; its section is left out when None."""
+
+
+@dataclass(frozen=True)
+class AirspaceView:
+    """What the airspace section shows: the method table and one run's trajectories."""
+
+    table: pd.DataFrame
+    """Rows of the run's ``airspace.csv`` (one per method)."""
+    trajectories: pd.DataFrame
+    """The ``risk-mpc`` run's trajectory table frame (1 Hz, ``role``)."""
+    title: str
+    """What was flown (UAVs, manned aircraft, area, duration)."""
+
+
+def airspace_section(view: AirspaceView) -> ReportSection:
+    """Many UAVs and manned aircraft at once: the method table and a top view with a slider."""
+    section = ReportSection("7. Shared airspace — many aircraft at once")
+    section.text(
+        f"{view.title}. Every UAV runs its own monitor on what its own sensors see (its "
+        "navigation and every aircraft within 3 km, with independent noise), assesses every "
+        "pair it can conflict with (pairs whose cones cannot come within D_s are set aside "
+        "exactly, without sampling) and, with risk-mpc, plans one path around every aircraft "
+        "that can conflict with it, giving way to manned aircraft. Events are counted per UAV "
+        "flight hour; this run is short, so the counts are a demonstration, not a result "
+        "(docs/airspace.md has the campaigns and the comparison with BlueSky's MVP and ORCA)."
+    )
+    rows = []
+    for row in view.table.to_dict("records"):
+        rows.append(
+            "<tr>"
+            + "".join(
+                f"<td>{value}</td>"
+                for value in (
+                    row["method"],
+                    f"{row['flight_hours']:.2f}",
+                    int(row["nmac_manned"]),
+                    int(row["nmac_uav"]),
+                    int(row["lowc_manned"]) + int(row["lowc_uav"]),
+                    int(row["collisions_manned"]) + int(row["collisions_uav"]),
+                    f"{row['alerts_per_fh']:.1f}",
+                    f"{row['mean_deviation_m']:.1f}",
+                )
+            )
+            + "</tr>"
+        )
+    header = "".join(
+        f"<th>{name}</th>"
+        for name in (
+            "method",
+            "UAV flight hours",
+            "NMAC with manned",
+            "NMAC UAV–UAV",
+            "LoWC",
+            "collisions",
+            "alerts / FH",
+            "mean deviation (m)",
+        )
+    )
+    section.raw(f"<table><thead><tr>{header}</tr></thead><tbody>{''.join(rows)}</tbody></table>")
+    section.figure(
+        interactive.airspace_top_view(view.trajectories, "risk-mpc: every aircraft, top view")
+    )
+    return section
 
 
 def daa_section(daa: DaaResults) -> ReportSection:
@@ -215,6 +280,8 @@ def demo_sections(page: DemoPage) -> list[ReportSection]:
     sections = [data, prediction, risk_section, control, campaign]
     if page.daa is not None:
         sections.append(daa_section(page.daa))
+    if page.airspace is not None:
+        sections.append(airspace_section(page.airspace))
     return sections
 
 
@@ -224,9 +291,11 @@ def demo_report_html(page: DemoPage) -> str:
 
 
 __all__ = [
+    "AirspaceView",
     "DaaResults",
     "DemoPage",
     "PredictionExample",
+    "airspace_section",
     "daa_section",
     "demo_report_html",
     "demo_sections",

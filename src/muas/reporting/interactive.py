@@ -404,3 +404,75 @@ __all__ = [
     "samples_3d",
     "separation_2d",
 ]
+
+
+def airspace_top_view(frame: pd.DataFrame, title: str, every_s: float = 5.0) -> go.Figure:
+    """Top view of an airspace run with a time slider: every aircraft's position each
+    ``every_s`` seconds (UAVs blue, manned aircraft red), the UAVs' flown tracks faint.
+
+    ``frame``: a trajectory table frame with ``traj_id``, ``t``, ``x``, ``y``, ``z`` and
+    ``role`` (``unmanned`` / ``manned``), as ``muas airspace`` writes it."""
+    times = np.unique(frame["t"].to_numpy())
+    shown = times[np.isclose(np.mod(times + 1e-9, every_s), 0.0, atol=1e-6)]
+    if len(shown) == 0:
+        shown = times[:1]
+    figure = go.Figure()
+    for traj_id, track in frame[frame["role"] == "unmanned"].groupby("traj_id", sort=True):
+        figure.add_trace(
+            go.Scatter(
+                x=track["x"],
+                y=track["y"],
+                mode="lines",
+                name=str(traj_id),
+                line={"color": "rgba(31, 119, 180, 0.25)", "width": 1},
+                showlegend=False,
+                hoverinfo="skip",
+            )
+        )
+    n_static = len(figure.data)
+
+    def markers(t: float) -> list[go.Scatter]:
+        now = frame[np.isclose(frame["t"], t)]
+        traces = []
+        for role, colour, label in (
+            ("unmanned", "#1f77b4", "UAV"),
+            ("manned", "#d62728", "manned"),
+        ):
+            sub = now[now["role"] == role]
+            traces.append(
+                go.Scatter(
+                    x=sub["x"],
+                    y=sub["y"],
+                    mode="markers",
+                    name=label,
+                    marker={"color": colour, "size": 8 if role == "unmanned" else 10},
+                    text=[
+                        f"{i} · {z:.0f} m" for i, z in zip(sub["traj_id"], sub["z"], strict=True)
+                    ],
+                    hoverinfo="text",
+                )
+            )
+        return traces
+
+    for trace in markers(float(shown[0])):
+        figure.add_trace(trace)
+    moving = list(range(n_static, n_static + 2))
+    figure.frames = [go.Frame(data=markers(float(t)), traces=moving, name=f"{t:g}") for t in shown]
+    figure.update_layout(
+        sliders=[
+            {
+                "currentvalue": {"prefix": "t = ", "suffix": " s"},
+                "steps": [
+                    {
+                        "label": f"{t:g}",
+                        "method": "animate",
+                        "args": [[f"{t:g}"], {"mode": "immediate", "frame": {"duration": 0}}],
+                    }
+                    for t in shown
+                ],
+            }
+        ],
+        xaxis={"title": "east [m]", "scaleanchor": "y"},
+        yaxis={"title": "north [m]"},
+    )
+    return _layout(figure, title, three_d=False)
