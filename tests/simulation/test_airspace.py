@@ -327,3 +327,14 @@ def test_ray_flies_the_same_airspace_rows_as_the_local_pool(tmp_path: Path) -> N
             columns=["wall_s", "real_time_factor", "median_step_ms", "max_step_ms"]
         )
     pd.testing.assert_frame_equal(tables["local"], tables["ray"])
+
+
+def test_long_routes_in_a_small_area_are_drawn() -> None:
+    # A waypoint in a corner leaves no room for a turn of at most 90°: the route still
+    # goes on (any turn after 200 tries) and most turns stay within 90°.
+    scenario = generate_scenario(3, 0, 1.0, 3600.0, seed=0)
+    for uav in scenario.uavs:
+        legs = np.diff(uav.waypoints[:, :2], axis=0)
+        assert np.linalg.norm(legs, axis=1).sum() >= uav.speed_mps * 3600.0
+        gentle = np.einsum("ij,ij->i", legs[1:], legs[:-1]) >= 0
+        assert gentle.mean() > 0.8

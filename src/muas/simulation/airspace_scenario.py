@@ -140,19 +140,21 @@ def _random_route(
     """Waypoints from ``start`` to random points in the area until the route is long enough."""
     points = [start]
     total = 0.0
+    tries = 0
     while total < length_m:
         nxt = np.array([*rng.uniform(0.0, area_m, 2), start[2]])
         leg = nxt - points[-1]
         length = float(np.linalg.norm(leg))
-        if length < 500.0:
+        tries += 1
+        if length < min(500.0, 0.25 * area_m):
             continue
-        if len(points) > 1:
-            before = points[-1] - points[-2]
-            # Turns of at most 90° (a sharper one leaves a 0.5 g UAV far off its route).
-            if float(before @ leg) < 0.0:
-                continue
+        # Turns of at most 90° (a sharper one leaves a 0.5 g UAV far off its route), unless
+        # a waypoint in a corner leaves no room ahead (then any direction, after 200 tries).
+        if len(points) > 1 and tries < 200 and float((points[-1] - points[-2]) @ leg) < 0.0:
+            continue
         points.append(nxt)
         total += length
+        tries = 0
     return np.array(points)
 
 
