@@ -15,6 +15,7 @@ from plotly.offline import get_plotlyjs
 
 from muas.data import read_table
 from muas.pipeline import STAGES, DemoResult, DemoSettings, run_demo
+from muas.simulation.airspace_campaign import TrafficSpec
 
 ARTIFACTS = Path(
     os.environ.get("MUAS_TEST_ARTIFACTS", Path(__file__).parents[1] / "build" / "test-artifacts")
@@ -33,7 +34,15 @@ CHROMIUM_FLAGS = (
     "--window-size=1280,2000",
 )
 
-SMALL = DemoSettings(per_class=3, epochs=2, encounters=2, daa_encounters=2, trials=200, jobs=2)
+SMALL = DemoSettings(
+    per_class=3,
+    epochs=2,
+    encounters=2,
+    daa_encounters=2,
+    trials=200,
+    jobs=2,
+    airspace=TrafficSpec(n_uavs=3, n_manned=2, area_km=3.0, duration_s=60.0),
+)
 DAA_METHODS = ["none", "vo-mpc-alert", "risk-mpc"]
 
 
@@ -127,9 +136,15 @@ def test_the_report_renders_in_headless_chromium(demo_run: tuple[DemoResult, lis
             if figures and rendered == figures:
                 break
             time.sleep(0.5)
-        # samples, 5 predictions, cones, probability, avoidance, separation, convergence
-        assert figures == 1 + 5 + 2 + 2 + 1
+        # samples, 5 predictions, cones, probability, avoidance, separation, convergence,
+        # the airspace's top view
+        assert figures == 1 + 5 + 2 + 2 + 1 + 1
         assert rendered == figures
+        sliders = driver.execute_script(
+            "return [...document.querySelectorAll('.js-plotly-plot')]"
+            ".filter(p => p.layout && p.layout.sliders && p.layout.sliders.length).length"
+        )
+        assert sliders == 1  # the airspace's time slider
         table2_rows = driver.execute_script("return document.querySelectorAll('#table2 tr').length")
         table3_rows = driver.execute_script("return document.querySelectorAll('#table3 tr').length")
         assert table2_rows == 1 + 6 * 3  # header + 5 classes and the average × 3 metrics
