@@ -224,22 +224,24 @@ def _candidates(
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Level pairs worth measuring (B, N, N), and entries certain to conflict (B,)."""
     centres_a, centres_b = level_centres(a), level_centres(b)
-    reach = a.radius[:, :, None] + b.radius[:, None, :]  # (B, N, N)
     limit = settings.separation_m
     if settings.rule == "any-pair":
+        reach = a.radius[:, :, None] + b.radius[:, None, :]  # (B, N, N)
         gap = np.linalg.norm(centres_a[:, :, None] - centres_b[:, None, :], axis=-1)
         return gap - reach < limit, (gap + reach < limit).any(axis=(1, 2))
     # Time-aligned: segment i joins the relative positions at levels i-1 and i
     # (the vertices before level 0); its points move by at most the larger reach.
+    # Only the level diagonal is used: the (B, N, N) reach is not built.
     relative = np.concatenate([(a.vertex - b.vertex)[:, None], centres_a - centres_b], axis=1)
     gap = np.sqrt(segment_distance_sq(relative[:, :-1], relative[:, 1:]))  # (B, N)
-    level_reach = np.diagonal(reach, axis1=1, axis2=2)
+    level_reach = a.radius + b.radius
     segment_reach = np.maximum(
         level_reach,
         np.concatenate([np.zeros_like(level_reach[:, :1]), level_reach[:, :-1]], axis=1),
     )
-    possible = np.zeros(reach.shape, dtype=bool)
-    index = np.arange(reach.shape[-1])
+    n_levels = level_reach.shape[-1]
+    possible = np.zeros((level_reach.shape[0], n_levels, n_levels), dtype=bool)
+    index = np.arange(n_levels)
     possible[:, index, index] = gap - segment_reach < limit
     return possible, (gap + segment_reach < limit).any(axis=1)
 
