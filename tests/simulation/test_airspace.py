@@ -338,3 +338,35 @@ def test_long_routes_in_a_small_area_are_drawn() -> None:
         assert np.linalg.norm(legs, axis=1).sum() >= uav.speed_mps * 3600.0
         gentle = np.einsum("ij,ij->i", legs[1:], legs[:-1]) >= 0
         assert gentle.mean() > 0.8
+
+
+def test_real_adsb_traffic_is_replayed_as_the_manned_aircraft(
+    adsb_dir: Path, tmp_path: Path
+) -> None:
+    # A real OpenSky sample (a Rega helicopter over Zurich): its flights, resampled to
+    # 0.1 s and moved to the area's centre, are the manned traffic of an airspace run.
+    from muas.data import import_state_vectors, write_table
+    from muas.simulation.airspace_campaign import TrafficSpec
+
+    table, _ = import_state_vectors([adsb_dir / "rega_zh.json.gz"])
+    path = write_table(table, tmp_path / "rega.parquet")
+    spec = TrafficSpec(n_uavs=3, area_km=6.0, duration_s=90.0, manned_table=str(path))
+    scenario = spec.draw(0)
+    assert scenario.manned
+    first = scenario.manned[0]
+    assert first.name.startswith("manned-")
+    # The flight is the table's track moved (not reshaped): at the table's own sample
+    # times its offsets from the start equal the table's.
+    track = table.trajectory(first.name.removeprefix("manned-"))
+    t = track["t"].to_numpy() - table.frame["t"].min()
+    inside = (t >= first.start_step * 0.1) & (t <= (first.end_step - 1) * 0.1)
+    k = np.round(t[inside] / 0.1).astype(int) - first.start_step
+    offsets = first.positions[k] - first.positions[k[0]]
+    expected = track[["x", "y", "z"]].to_numpy()[inside]
+    np.testing.assert_allclose(offsets, expected - expected[0], atol=1e-6)
+    # The traffic's extent is centred on the area.
+    every = np.concatenate([f.positions for f in scenario.manned])
+    centre = (every[:, :2].min(axis=0) + every[:, :2].max(axis=0)) / 2
+    np.testing.assert_allclose(centre, [3000.0, 3000.0], atol=50.0)
+    result = fly_airspace(scenario, "none")
+    assert result.flight_hours == pytest.approx(3 * 90 / 3600)

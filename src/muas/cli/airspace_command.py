@@ -56,6 +56,12 @@ CHECKPOINT = "runs.checkpoint.jsonl"
     help="Manned traffic model (a shipped name or a file).",
 )
 @click.option(
+    "--manned-table",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Replay this trajectory table's aircraft as the manned traffic (real ADS-B).",
+)
+@click.option(
     "--methods",
     default="none,risk-mpc,mvp,orca",
     show_default=True,
@@ -82,6 +88,7 @@ def airspace(
     area: float,
     duration: float,
     encounter_model: str,
+    manned_table: Path | None,
     methods: str,
     n_runs: int,
     seed: int,
@@ -106,6 +113,7 @@ def airspace(
     Example:
       muas airspace --uavs 20 --manned 10 --area 10 --duration 1800 --out air/
       muas airspace --scenario corridor.toml --methods none,risk-mpc --out corridor/
+      muas airspace --uavs 10 --manned-table adsb.parquet --duration 600 --out replay/
     """
     check_output_directory(out, MARKER)
     method_list = check_methods(methods)
@@ -122,10 +130,12 @@ def airspace(
             raise MuasInputError("--runs draws scenarios; a --scenario file is one scenario")
         title = f"scenario {scenario.name}"
     else:
-        traffic = TrafficSpec(uavs, manned, area, duration, encounter_model)
+        replayed = None if manned_table is None else str(manned_table)
+        traffic = TrafficSpec(uavs, manned, area, duration, encounter_model, replayed)
         traffic.draw(seed)  # bad traffic options fail here, once, before any run
+        who = f"{manned} manned" if manned_table is None else f"manned from {manned_table.name}"
         title = (
-            f"{uavs} UAVs, {manned} manned, {area:g} km × {area:g} km, {duration:g} s, "
+            f"{uavs} UAVs, {who}, {area:g} km × {area:g} km, {duration:g} s, "
             f"σ = {noise:g} m, UAV rule {rule}"
         )
     # Not the number of scenarios: the same command with a larger --runs adds scenarios.

@@ -17,17 +17,17 @@ import logging
 import math
 import traceback
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from scipy.stats import beta, chi2
 
-from muas.data.table import TrajectoryTable
+from muas.data.table import TrajectoryTable, read_table
 from muas.errors import MuasInputError
 from muas.simulation.airspace import AirspaceResult, AirspaceSettings, check_method, fly_airspace
-from muas.simulation.airspace_scenario import AirspaceScenario, generate_scenario
+from muas.simulation.airspace_scenario import AirspaceScenario, generate_scenario, replay_manned
 from muas.simulation.campaign import run_local, run_ray
 
 log = logging.getLogger(__name__)
@@ -42,11 +42,26 @@ class TrafficSpec:
     area_km: float = 10.0
     duration_s: float = 1800.0
     model: str = "fwse-1200exclude"
+    manned_table: str | None = None
+    """A trajectory table whose aircraft are replayed as the manned traffic (instead of
+    ``n_manned`` encounter-model aircraft; :func:`replay_manned`)."""
 
     def draw(self, seed: int) -> AirspaceScenario:
-        return generate_scenario(
-            self.n_uavs, self.n_manned, self.area_km, self.duration_s, seed, self.model
+        if self.manned_table is None:
+            return generate_scenario(
+                self.n_uavs, self.n_manned, self.area_km, self.duration_s, seed, self.model
+            )
+        drawn = generate_scenario(self.n_uavs, 0, self.area_km, self.duration_s, seed)
+        flights = replay_manned(
+            read_table(self.manned_table),
+            drawn.area_m,
+            drawn.steps,
+            drawn.dt_s,
+            self.manned_table,
         )
+        scenario = replace(drawn, manned=tuple(flights), source=self.manned_table)
+        scenario.check()
+        return scenario
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ import numpy as np
 
 from muas.data.encounter_model import sample_tracks
 from muas.data.encounter_model.model_file import load_encounter_model
+from muas.data.table import TrajectoryTable, read_table
 from muas.data.units import FOOT_M
 from muas.errors import MuasInputError
 from muas.simulation.metrics import NMAC_HORIZONTAL_M
@@ -280,6 +281,46 @@ def generate_scenario(
     return scenario
 
 
+def replay_manned(
+    table: TrajectoryTable, area_m: float, steps: int, dt_s: float = 0.1, source: str = "table"
+) -> list[MannedFlight]:
+    """Manned flights replayed from a trajectory table (real ADS-B, logs, simulations).
+
+    Every trajectory is resampled to ``dt_s`` by linear interpolation (a gap in it is
+    bridged on the straight line between its samples) and the whole traffic is moved so
+    that the centre of the positions it has during the run (the middle of their extent,
+    east and north) is the area's centre; heights are kept. Times count from the table's first sample; a flight
+    starts at its first sample and ends at its last (or at the run's end). Velocities are
+    the table's where it has them, else the positions' differences.
+
+    Raises:
+        MuasInputError: a table without a trajectory inside the run's duration.
+    """
+    frame = table.frame
+    t0 = float(frame["t"].min())
+    flown = frame[frame["t"] - t0 <= steps * dt_s]
+    low = flown[["x", "y"]].min().to_numpy()
+    high = flown[["x", "y"]].max().to_numpy()
+    shift = np.array([area_m / 2.0, area_m / 2.0]) - (low + high) / 2.0
+    flights: list[MannedFlight] = []
+    for traj_id, track in table.groups():
+        times = track["t"].to_numpy(dtype=float) - t0
+        first = math.ceil(times[0] / dt_s - 1e-9)
+        last = min(math.floor(times[-1] / dt_s + 1e-9), steps)
+        if last - first < 2:
+            continue
+        grid = np.arange(first, last + 1) * dt_s
+        positions = np.column_stack(
+            [np.interp(grid, times, track[c].to_numpy(dtype=float)) for c in ("x", "y", "z")]
+        )
+        positions[:, :2] += shift
+        velocities = np.gradient(positions, dt_s, axis=0)
+        flights.append(MannedFlight(f"manned-{traj_id}", first, positions, velocities))
+    if not flights:
+        raise MuasInputError(f"{source}: no trajectory of two or more samples within the run")
+    return flights
+
+
 def _number(table: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
     value = table.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -292,7 +333,8 @@ def load_airspace_scenario(path: str | Path) -> tuple[AirspaceScenario, dict[str
 
     ``[airspace]`` area_km, duration_s, seed; ``[[uav]]`` waypoints (metres in the
     area's frame) and speed_mps; ``[manned]`` count and model (encounter-model traffic
-    drawn as :func:`generate_scenario` draws it), or none for UAVs only.
+    drawn as :func:`generate_scenario` draws it), or ``table`` (a trajectory table
+    replayed, :func:`replay_manned`; relative to the file), or none for UAVs only.
     """
     path = Path(path)
     where = str(path)
@@ -329,11 +371,18 @@ def load_airspace_scenario(path: str | Path) -> tuple[AirspaceScenario, dict[str
             )
         uavs.append(UavMission(w, _number(table, "speed_mps", f"{where} [[uav]] {i}")))
     manned_table = document.get("manned", {"count": 0})
-    count = int(_number(manned_table, "count", f"{where} [manned]", 0))
-    model = str(manned_table.get("model", "fwse-1200exclude"))
-    starts = [np.asarray(u.waypoints[0], dtype=float) for u in uavs]
-    rng = np.random.default_rng([seed, 18])
-    flights = draw_manned(rng, model, count, area, round(duration / 0.1), 0.1, starts)
+    steps = round(duration / 0.1)
+    if "table" in manned_table:
+        replay = Path(str(manned_table["table"]))
+        if not replay.is_absolute():
+            replay = path.parent / replay
+        flights = replay_manned(read_table(replay), area, steps, 0.1, str(replay))
+    else:
+        count = int(_number(manned_table, "count", f"{where} [manned]", 0))
+        model = str(manned_table.get("model", "fwse-1200exclude"))
+        starts = [np.asarray(u.waypoints[0], dtype=float) for u in uavs]
+        rng = np.random.default_rng([seed, 18])
+        flights = draw_manned(rng, model, count, area, steps, 0.1, starts)
     scenario = AirspaceScenario(area, duration, tuple(uavs), tuple(flights), 0.1, seed, where)
     scenario.check()
     run = document.get("run", {})
@@ -350,4 +399,5 @@ __all__ = [
     "UavRule",
     "generate_scenario",
     "load_airspace_scenario",
+    "replay_manned",
 ]
