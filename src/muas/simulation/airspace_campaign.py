@@ -224,6 +224,8 @@ def _interval(row: pd.Series, column: str) -> str:
 
 
 def _ratio(row: pd.Series, column: str) -> str:
+    if row["method"] == "none":
+        return "1"  # the reference itself
     ratio, low, high = row[f"rr_{column}"], row[f"rr_{column}_low"], row[f"rr_{column}_high"]
     if not math.isfinite(low):
         return "–"

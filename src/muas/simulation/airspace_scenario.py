@@ -289,9 +289,9 @@ def replay_manned(
     Every trajectory is resampled to ``dt_s`` by linear interpolation (a gap in it is
     bridged on the straight line between its samples) and the whole traffic is moved so
     that the centre of the positions it has during the run (the middle of their extent,
-    east and north) is the area's centre; heights are kept. Times count from the table's first sample; a flight
-    starts at its first sample and ends at its last (or at the run's end). Velocities are
-    the table's where it has them, else the positions' differences.
+    east and north) is the area's centre; heights are kept. Times count from the table's
+    first sample; a flight starts at its first sample and ends at its last (or at the
+    run's end). Velocities are the resampled positions' (central) differences.
 
     Raises:
         MuasInputError: a table without a trajectory inside the run's duration.
