@@ -180,7 +180,8 @@ def draw_manned(
     exit_margin_m: float = 500.0,
 ) -> list[MannedFlight]:
     """The manned flights of ``n_manned`` slots over ``steps`` (module docstring); the
-    aircraft in the area at the start are placed 500 m or more from ``starts`` (m)."""
+    aircraft in the area at the start are placed 500 m or more from ``starts`` (m) and
+    from each other."""
     encounter_model = load_encounter_model(model)
     pool_s = min(steps * dt_s, POOL_DURATION_S)
     pool: list[tuple[FloatArray, FloatArray]] = []
@@ -202,14 +203,16 @@ def draw_manned(
         return pool.pop(0)
 
     flights: list[MannedFlight] = []
+    placed: list[FloatArray] = []  # the aircraft in the area at the start: 500 m apart too
     for slot in range(n_manned):
         step = 0
         while step < steps:
             if step == 0:
                 for _ in range(10_000):
                     point = rng.uniform(0.0, area, 2)
-                    if all(np.linalg.norm(point - s[:2]) >= 500 for s in starts):
+                    if all(np.linalg.norm(point - s[:2]) >= 500 for s in [*starts, *placed]):
                         break
+                placed.append(point)
                 heading = float(rng.uniform(0.0, 2 * math.pi))
             else:
                 edge, heading = _edge_start(rng, area)
