@@ -29,7 +29,7 @@ from muas.simulation.airspace_campaign import (
     trajectory_table,
 )
 from muas.simulation.airspace_scenario import UAV_RULES, load_airspace_scenario
-from muas.simulation.campaign import _json_default
+from muas.simulation.campaign import _json_default, _read_checkpoint
 
 REPORT = "airspace.md"
 
@@ -243,18 +243,6 @@ def _prepare(out: Path, fingerprint: dict[str, Any], fresh: bool) -> None:
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(marker) as tmp:
         tmp.write_text(json.dumps(fingerprint, indent=2) + "\n", encoding="utf-8")
-
-
-def _read_checkpoint(path: Path) -> list[dict[str, Any]]:
-    rows: list[dict[str, Any]] = []
-    if not path.exists():
-        return rows
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue  # a line cut by an interruption: that run is flown again
-    return rows
 
 
 __all__ = ["airspace"]

@@ -158,6 +158,32 @@ class PairEvents:
 
 
 @dataclass
+class _RunState:
+    """What a run's monitors and controllers keep between steps (all UAVs)."""
+
+    own_history: FloatArray
+    """(N, L, 3) each UAV's filtered positions at the predictor's step."""
+    last_alert: FloatArray
+    """(N,) when each UAV last had an alert (or a conflict) up, s."""
+    rng: np.random.Generator
+    """The risk estimate's random numbers."""
+    pair_history: dict[tuple[int, int], FloatArray] = field(default_factory=dict)
+    """(observer, aircraft) → (L, 3) the observer's track of it at the predictor's step."""
+    history_count: dict[tuple[int, int], int] = field(default_factory=dict)
+    filters: dict[tuple[int, int], FilteredAlert] = field(default_factory=dict)
+    alert_up: dict[tuple[int, int], bool] = field(default_factory=dict)
+    plans: dict[int, tuple[float, FloatArray, FloatArray]] = field(default_factory=dict)
+    """UAV → (when made, states (H+1, 6), controls (H, 3)) of its plan."""
+    commands: dict[int, FloatArray] = field(default_factory=dict)
+    """UAV → MVP's or ORCA's velocity command (3,)."""
+    counters: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys(
+            ("alerts", "avoid", "plans", "failures", "mc", "pruned", "screened"), 0
+        )
+    )
+
+
+@dataclass
 class AirspaceResult:
     """One airspace run: per-pair events, per-UAV costs and the trajectories."""
 
@@ -309,22 +335,13 @@ class AirspaceRun:
         gains = AgeGains(dt, max(s.noise_sigma_m, 1e-3), 3.0)
         own_tracks = BatchTracks(gains)
         pair_tracks = BatchTracks(gains)
-        own_history = np.zeros((n, self.history, 3))
-        pair_history: dict[tuple[int, int], FloatArray] = {}
-        history_count: dict[tuple[int, int], int] = {}
-        filters: dict[tuple[int, int], FilteredAlert] = {}
-        alert_up: dict[tuple[int, int], bool] = {}
-        last_alert = np.full(n, -np.inf)
-        plans: dict[int, tuple[float, FloatArray, FloatArray]] = {}
-        commands: dict[int, FloatArray] = {}
+        run = _RunState(np.zeros((n, self.history, 3)), np.full(n, -np.inf), risk_rng)
+        counters = run.counters
         a_mat, b_mat = transition(dt)
         state = self.routes.states(0.0)
         state_hist = np.zeros((steps + 1, n, 3))
         nominal_hist = np.zeros((steps + 1, n, 3))
         events: dict[tuple[str, str], PairEvents] = {}
-        counters = dict.fromkeys(
-            ("alerts", "avoid", "plans", "failures", "mc", "pruned", "screened"), 0
-        )
         flights = sc.manned
         starts = np.array([f.start_step for f in flights], dtype=np.int64)
         ends = np.array([f.end_step for f in flights], dtype=np.int64)
@@ -359,25 +376,8 @@ class AirspaceRun:
             measured = truth + noise_rng.normal(0, s.noise_sigma_m, truth.shape)
             tracked = pair_tracks.step(keys, measured)
             if i % self.ratio == 0:
-                self._assess(
-                    t,
-                    own,
-                    keys,
-                    tracked,
-                    own_history,
-                    pair_history,
-                    history_count,
-                    filters,
-                    alert_up,
-                    last_alert,
-                    plans,
-                    commands,
-                    nominal,
-                    risk_rng,
-                    counters,
-                    i,
-                )
-            accel = self._control(t, state, own, nominal, last_alert, plans, commands, counters)
+                self._assess(t, own, keys, tracked, nominal, i, run)
+            accel = self._control(t, own, nominal, run)
             nxt = state @ a_mat.T + saturate_control(accel, model) @ b_mat.T
             if model.velocity_noise_mps > 0:
                 nxt[:, 3:] += process_rng.normal(0.0, model.velocity_noise_mps, (n, 3))
@@ -460,20 +460,23 @@ class AirspaceRun:
         own: FloatArray,
         keys: list[tuple[int, int]],
         tracked: FloatArray,
-        own_history: FloatArray,
-        pair_history: dict[tuple[int, int], FloatArray],
-        history_count: dict[tuple[int, int], int],
-        filters: dict[tuple[int, int], FilteredAlert],
-        alert_up: dict[tuple[int, int], bool],
-        last_alert: FloatArray,
-        plans: dict[int, tuple[float, FloatArray, FloatArray]],
-        commands: dict[int, FloatArray],
         nominal: FloatArray,
-        rng: np.random.Generator,
-        counters: dict[str, int],
         step: int,
+        run: _RunState,
     ) -> None:
+        """The 1 Hz assessment of every tracked pair, then the method's decision."""
         s = self.settings
+        own_history, pair_history, history_count = (
+            run.own_history,
+            run.pair_history,
+            run.history_count,
+        )
+        filters, alert_up, last_alert, counters = (
+            run.filters,
+            run.alert_up,
+            run.last_alert,
+            run.counters,
+        )
         own_history[:] = np.concatenate([own_history[:, 1:], own[:, None, :3]], axis=1)
         filled = min(step // self.ratio + 1, self.history)
         live = set(keys)
@@ -492,21 +495,7 @@ class AirspaceRun:
             history_count[key] += 1
         ready = [k for k, key in enumerate(keys) if history_count[key] >= self.history]
         if filled < self.history or not ready:
-            self._decide(
-                t,
-                own,
-                keys,
-                tracked,
-                [],
-                None,
-                None,
-                alert_up,
-                last_alert,
-                plans,
-                commands,
-                nominal,
-                counters,
-            )
+            self._decide(t, own, keys, tracked, [], None, None, nominal, run)
             return
         observers = np.array([keys[k][0] for k in ready])
         windows = np.stack(
@@ -529,14 +518,14 @@ class AirspaceRun:
         counters["pruned"] += int(apart.sum())
         if len(risky) and s.screen_trials:
             first = self.screen.estimate(
-                path[risky, 0], rmse[risky, 0], path[risky, 1], rmse[risky, 1], rng
+                path[risky, 0], rmse[risky, 0], path[risky, 1], rmse[risky, 1], run.rng
             )
             counters["screened"] += len(risky)
             risky = risky[first.p_total > 0]
         counters["mc"] += len(risky)
         if len(risky):
             estimate = self.estimator.estimate(
-                path[risky, 0], rmse[risky, 0], path[risky, 1], rmse[risky, 1], rng
+                path[risky, 0], rmse[risky, 0], path[risky, 1], rmse[risky, 1], run.rng
             )
             p_total[risky] = estimate.p_total
         for r, k in enumerate(ready):
@@ -555,21 +544,7 @@ class AirspaceRun:
             if up:
                 last_alert[key[0]] = t
         candidates = [(ready[int(r)], int(r)) for r in possible]
-        self._decide(
-            t,
-            own,
-            keys,
-            tracked,
-            candidates,
-            path,
-            rmse,
-            alert_up,
-            last_alert,
-            plans,
-            commands,
-            nominal,
-            counters,
-        )
+        self._decide(t, own, keys, tracked, candidates, path, rmse, nominal, run)
 
     def _decide(
         self,
@@ -580,16 +555,20 @@ class AirspaceRun:
         candidates: list[tuple[int, int]],
         path: FloatArray | None,
         rmse: FloatArray | None,
-        alert_up: dict[tuple[int, int], bool],
-        last_alert: FloatArray,
-        plans: dict[int, tuple[float, FloatArray, FloatArray]],
-        commands: dict[int, FloatArray],
         nominal: FloatArray,
-        counters: dict[str, int],
+        run: _RunState,
     ) -> None:
         """The method's decision at an assessment: plans (risk-mpc), velocity commands
-        (mvp, orca); none decides nothing."""
+        (mvp, orca); none decides nothing. ``candidates``: (track row, assessed row) of the
+        pairs that can conflict."""
         s, n = self.settings, len(self.scenario.uavs)
+        alert_up, last_alert, plans, commands, counters = (
+            run.alert_up,
+            run.last_alert,
+            run.plans,
+            run.commands,
+            run.counters,
+        )
         if self.method == "risk-mpc":
             alerted = {key[0] for key, up in alert_up.items() if up}
             closing = set()
@@ -606,7 +585,7 @@ class AirspaceRun:
                     plans.pop(uav, None)
             for uav in sorted(alerted | set(plans)):
                 mine = [(k, r) for k, r in candidates if keys[k][0] == uav]
-                self._plan(t, uav, own, keys, mine, path, rmse, plans, counters)
+                self._plan(t, uav, own, keys, mine, path, rmse, run)
         elif self.method in ("mvp", "orca"):
             for uav in range(n):
                 rows = np.array([k for k, key in enumerate(keys) if key[0] == uav], dtype=int)
@@ -642,10 +621,11 @@ class AirspaceRun:
         mine: list[tuple[int, int]],
         path: FloatArray | None,
         rmse: FloatArray | None,
-        plans: dict[int, tuple[float, FloatArray, FloatArray]],
-        counters: dict[str, int],
+        run: _RunState,
     ) -> None:
+        """One UAV's plan around every aircraft in ``mine`` that can conflict with it."""
         s, n = self.settings, len(self.scenario.uavs)
+        plans, counters = run.plans, run.counters
         if path is None or rmse is None:
             return
         horizon = self.plan_model.horizon
@@ -731,15 +711,13 @@ class AirspaceRun:
     def _control(
         self,
         t: float,
-        state: FloatArray,
         own: FloatArray,
         nominal: FloatArray,
-        last_alert: FloatArray,
-        plans: dict[int, tuple[float, FloatArray, FloatArray]],
-        commands: dict[int, FloatArray],
-        counters: dict[str, int],
+        run: _RunState,
     ) -> FloatArray:
+        """Every UAV's acceleration (N, 3): its route, its plan or its velocity command."""
         s = self.settings
+        plans, commands, counters = run.plans, run.commands, run.counters
         kp = s.tracking_gain
         error = nominal - own[:, :6]
         accel = kp * error[:, :3] + 2 * math.sqrt(kp) * error[:, 3:]
