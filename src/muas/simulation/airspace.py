@@ -355,14 +355,10 @@ class AirspaceRun:
             manned_p = np.array([flights[j].positions[i - starts[j]] for j in active]).reshape(
                 -1, 3
             )
-            manned_v = np.array([flights[j].velocities[i - starts[j]] for j in active]).reshape(
-                -1, 3
-            )
             # Every aircraft: UAVs are ids 0..N−1, manned flight j is id N + j.
             ids = np.concatenate([np.arange(n), n + active])
             positions = np.vstack([state[:, :3], manned_p])
-            velocities = np.vstack([state[:, 3:], manned_v])
-            self._events(i, t, ids, positions, velocities, n, events)
+            self._events(ids, positions, n, events)
             # Sensors: own navigation and each UAV's surveillance, independent noise.
             own = own_tracks.step(
                 [(k, k) for k in range(n)],
@@ -408,15 +404,13 @@ class AirspaceRun:
 
     def _events(
         self,
-        i: int,
-        t: float,
         ids: FloatArray,
         positions: FloatArray,
-        velocities: FloatArray,
         n: int,
         events: dict[tuple[str, str], PairEvents],
     ) -> None:
-        """Update every close pair's events (pairs with a UAV, within the well-clear reach)."""
+        """Update every close pair's events (pairs with a UAV, within the well-clear reach),
+        at this step's sample (0.1 s apart: a grazing event between two samples is missed)."""
         tree = cKDTree(positions[:, :2])
         reach = SUAS_HORIZONTAL_M + 2 * 200.0 * self.scenario.dt_s
         close = tree.query_pairs(reach, output_type="ndarray")
