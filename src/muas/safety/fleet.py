@@ -44,6 +44,7 @@ class AgeGains:
     """Relative change of the gain below which the filter has converged."""
     max_age: int = 5000
     gains: FloatArray = field(init=False, repr=False)
+    transition_t: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         f = ca_transition(self.dt_s)
@@ -62,7 +63,8 @@ class AgeGains:
             if done and len(gains) > 2:
                 break
         self.gains = np.stack(gains)
-        self._f_t = np.ascontiguousarray(f.T)
+        self.transition_t = np.ascontiguousarray(f.T)
+        """Fᵀ (9, 9): states (n, 9) @ Fᵀ is one time update of every track."""
 
     def gain(self, ages: NDArray[np.int64]) -> FloatArray:
         """Gains (n, 9, 3) for tracks of ``ages`` (n,) fused measurements."""
@@ -99,7 +101,7 @@ class BatchTracks:
         ages = np.ones(len(keys), dtype=np.int64)
         states[~kept, :3] = z[~kept]
         if kept.any():
-            x = self.states[old[kept]] @ self.filters._f_t
+            x = self.states[old[kept]] @ self.filters.transition_t
             age = self.ages[old[kept]]
             gain = self.filters.gain(age)
             innovation = z[kept] - x[:, :3]
@@ -146,16 +148,9 @@ def blend_near_term(
     return result
 
 
-def horizontal_speed(states: FloatArray) -> FloatArray:
-    """|v_h| (n,) of states (n, ≥5), m/s."""
-    result: FloatArray = np.hypot(states[:, 3], states[:, 4])
-    return result
-
-
 __all__ = [
     "AgeGains",
     "BatchTracks",
     "blend_near_term",
-    "horizontal_speed",
     "turn_extrapolations",
 ]

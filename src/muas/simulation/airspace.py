@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -71,7 +71,6 @@ from muas.simulation.metrics import (
 )
 from muas.types import FloatArray
 
-AirspaceMethod = Literal["none", "risk-mpc", "mvp", "orca"]
 AIRSPACE_METHODS: tuple[str, ...] = ("none", "risk-mpc", "mvp", "orca")
 
 
@@ -743,7 +742,6 @@ def fly_airspace(
 
 __all__ = [
     "AIRSPACE_METHODS",
-    "AirspaceMethod",
     "AirspaceResult",
     "AirspaceRun",
     "AirspaceSettings",
