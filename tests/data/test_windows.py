@@ -47,6 +47,57 @@ def test_split_is_by_trajectory_stratified_and_seeded() -> None:
     assert split_by_trajectory(table, seed=2) != split
 
 
+def _pieces_table(aircraft: int = 12, pieces: int = 3) -> TrajectoryTable:
+    """Imported-ADS-B-like ids ICAO-CALL-k: each aircraft's track cut into pieces."""
+    t = np.arange(40.0)
+    frames = [
+        pd.DataFrame(
+            {
+                "traj_id": f"a{a:05x}-CALL{a}-{k}",
+                "t": t + 100.0 * k,
+                "x": 50.0 * t,
+                "y": 10.0 * a + 0 * t,
+                "z": 500.0 + 0 * t,
+                "icao24": f"a{a:05x}",
+            }
+        )
+        for a in range(aircraft)
+        for k in range(pieces)
+    ]
+    return TrajectoryTable.from_frame(pd.concat(frames, ignore_index=True))
+
+
+def test_the_pieces_of_one_aircraft_stay_in_one_part() -> None:
+    split = split_by_trajectory(_pieces_table(), seed=0)
+    part_of = {i: name for name in ("train", "val", "test") for i in split.part(name)}
+    assert len(part_of) == 36
+    by_aircraft: dict[str, set[str]] = {}
+    for traj_id, name in part_of.items():
+        by_aircraft.setdefault(traj_id.split("-")[0], set()).add(name)
+    assert all(len(names) == 1 for names in by_aircraft.values())
+    # The fractions count aircraft: 12 -> 8 / 2 / 2, three pieces each.
+    assert (len(split.train), len(split.val), len(split.test)) == (24, 6, 6)
+
+
+def test_an_aircraft_of_two_sources_is_two_units_and_generated_ids_are_single() -> None:
+    from muas.data.combine import combine_tables
+
+    real = _pieces_table(aircraft=6)
+    generated = _table(6)
+    combined = combine_tables([real, real, generated], ["one", "two", "gen"], 1.0)
+    split = split_by_trajectory(combined, seed=3)
+    part_of = {i: name for name in ("train", "val", "test") for i in split.part(name)}
+    groups: dict[str, set[str]] = {}
+    for traj_id, name in part_of.items():
+        if not traj_id.startswith("gen/"):
+            source, rest = traj_id.split("/")
+            groups.setdefault(f"{source}/{rest.split('-')[0]}", set()).add(name)
+    assert len(groups) == 12
+    assert all(len(names) == 1 for names in groups.values())
+    # Generated trajectories (no aircraft address) are split one by one, as before.
+    assert sum(i.startswith("gen/") for i in part_of) == 12
+
+
 def test_no_validation_or_test_window_comes_from_a_training_trajectory() -> None:
     table = _table(10)
     split = split_by_trajectory(table, seed=0)

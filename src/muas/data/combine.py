@@ -12,7 +12,8 @@ step). :func:`combine_tables` stacks the tables:
   stem with its position when two files share one), so ids never collide and
   the split by trajectory still never cuts a trajectory;
 - columns are the ones every table has, plus ``interpolated`` (False where a
-  table has none: generated data are never bridged) and the velocity columns
+  table has none: generated data are never bridged), ``icao24`` ("" where a
+  table has none; the split keeps each aircraft in one part) and the velocity columns
   only where every table has them; other columns are dropped;
 - the combined table has no geodetic origin (each source has its own ENU
   frame; the predictors see positions relative to each window), and its
@@ -30,6 +31,7 @@ import pandas as pd
 
 from muas.data.resample import median_step
 from muas.data.table import REQUIRED_COLUMNS, VELOCITY_COLUMNS, TableError, TrajectoryTable
+from muas.data.windows import AIRCRAFT_COLUMN
 
 _TOLERANCE = 0.01  # as muas.data.windows.at_step
 FLAG_COLUMN = "interpolated"
@@ -89,13 +91,19 @@ def combine_tables(
     keep = [c for c in tables[0].frame.columns if c in common]
     if not all(set(VELOCITY_COLUMNS) <= set(t.frame.columns) for t in tables):
         keep = [c for c in keep if c not in VELOCITY_COLUMNS]
-    if any(FLAG_COLUMN in t.frame.columns for t in tables) and FLAG_COLUMN not in keep:
-        keep.append(FLAG_COLUMN)
+    # Kept where any table has them: the bridging marker (False where absent), and
+    # the aircraft address ("" where absent), by which the split keeps an aircraft's
+    # pieces in one part.
+    fills = {FLAG_COLUMN: False, AIRCRAFT_COLUMN: ""}
+    for column in fills:
+        if any(column in t.frame.columns for t in tables) and column not in keep:
+            keep.append(column)
     frames = []
     for table, name in zip(tables, names, strict=True):
         frame = table.frame
-        if FLAG_COLUMN in keep and FLAG_COLUMN not in frame.columns:
-            frame = frame.assign(**{FLAG_COLUMN: False})
+        missing = {c: v for c, v in fills.items() if c in keep and c not in frame.columns}
+        if missing:
+            frame = frame.assign(**missing)
         frame = frame[keep].assign(traj_id=name + "/" + frame["traj_id"].astype(str))
         frames.append(frame)
     combined = pd.concat(frames, ignore_index=True)

@@ -3,7 +3,8 @@
 :data:`DEFAULT_WINDOW` is the one statement of the predictors' default shape
 (L = 10 past steps, H = 20 future steps, 1 s step). Splits are by trajectory
 (default 70/15/15, stratified by maneuver class, seeded), never by window, so
-no validation or test window shares a sample with a training trajectory.
+no validation or test window shares a sample with a training trajectory; the
+pieces of one imported ADS-B aircraft stay in one part.
 """
 
 from __future__ import annotations
@@ -67,6 +68,36 @@ class Split:
         return cls(*(tuple(data[name]) for name in SPLITS))
 
 
+AIRCRAFT_COLUMN = "icao24"
+"""The ADS-B import's aircraft address: the pieces of one aircraft's track (and its
+other flights) share it, so a split keeps them in one part."""
+
+
+def _units(frame: Any) -> dict[str, list[str]]:
+    """Trajectory ids grouped into the units a split never cuts, by unit key.
+
+    Each trajectory is its own unit, except where the table names an aircraft
+    (:data:`AIRCRAFT_COLUMN`, non-empty): every trajectory of that aircraft in
+    the same source (the ``SOURCE/`` prefix of a combined table's ids) is one
+    unit. A real track cut into pieces at gaps would otherwise leak between
+    train and test: the pieces are minutes apart on the same aircraft.
+    """
+    ids = [str(i) for i in frame["traj_id"].drop_duplicates()]
+    if AIRCRAFT_COLUMN not in frame.columns:
+        return {i: [i] for i in ids}
+    aircraft = frame.groupby("traj_id", sort=False)[AIRCRAFT_COLUMN].first()
+    units: dict[str, list[str]] = {}
+    for traj_id in ids:
+        address = aircraft.get(traj_id)
+        if isinstance(address, str) and address:
+            source = traj_id.rsplit("/", 1)[0] + "/" if "/" in traj_id else ""
+            key = f"{source}aircraft:{address}"
+        else:
+            key = traj_id
+        units.setdefault(key, []).append(traj_id)
+    return units
+
+
 def split_by_trajectory(
     table: TrajectoryTable,
     fractions: tuple[float, float, float] = (0.7, 0.15, 0.15),
@@ -76,8 +107,11 @@ def split_by_trajectory(
     """Assign whole trajectories to train / val / test.
 
     Within each class of ``stratify`` (when the table has that column) the
-    ids are shuffled with ``seed`` and cut at the fractions, so every class is
-    split alike. A class with fewer than three trajectories goes to train.
+    units are shuffled with ``seed`` and cut at the fractions, so every class
+    is split alike. A unit is one trajectory, or every trajectory of one
+    aircraft where the table names it (imported ADS-B: the pieces of a track
+    cut at gaps stay together; see :func:`_units`). A class with fewer than
+    three units goes to train.
     """
     if (
         len(fractions) != 3
@@ -88,24 +122,27 @@ def split_by_trajectory(
             f"split fractions must be three non-negative numbers summing to 1, got {fractions}"
         )
     frame = table.frame
+    units = _units(frame)
     if stratify and stratify in frame.columns:
-        labels = frame.groupby("traj_id", sort=False)[stratify].first()
+        by_id = frame.groupby("traj_id", sort=False)[stratify].first()
+        labels = {key: str(by_id[members[0]]) for key, members in units.items()}
     else:
-        labels = frame.groupby("traj_id", sort=False)["t"].first().map(lambda _: "all")
+        labels = dict.fromkeys(units, "all")
     parts: dict[str, list[str]] = {name: [] for name in SPLITS}
     rng = np.random.default_rng(seed)
-    for label in sorted(labels.unique()):
-        ids = sorted(str(i) for i in labels.index[labels == label])
-        order = [ids[i] for i in rng.permutation(len(ids))]
+    for label in sorted(set(labels.values())):
+        keys = sorted(key for key, value in labels.items() if value == label)
+        order = [keys[i] for i in rng.permutation(len(keys))]
         if len(order) < 3:
-            parts["train"].extend(order)
+            parts["train"].extend(i for key in order for i in units[key])
             continue
         n_val = max(1, round(fractions[1] * len(order))) if fractions[1] > 0 else 0
         n_test = max(1, round(fractions[2] * len(order))) if fractions[2] > 0 else 0
         n_train = len(order) - n_val - n_test
-        parts["train"].extend(order[:n_train])
-        parts["val"].extend(order[n_train : n_train + n_val])
-        parts["test"].extend(order[n_train + n_val :])
+        cuts = {"train": order[:n_train], "val": order[n_train : n_train + n_val]}
+        cuts["test"] = order[n_train + n_val :]
+        for name, chosen in cuts.items():
+            parts[name].extend(i for key in chosen for i in units[key])
     return Split(*(tuple(parts[name]) for name in SPLITS))
 
 

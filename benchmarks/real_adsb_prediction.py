@@ -1,0 +1,167 @@
+"""Learned predictors vs CV and CTR on real ADS-B flights they never saw (issue 16's goal).
+
+    python benchmarks/real_adsb_prediction.py TABLE [TABLE ...] [--extra GEN.parquet ...]
+        [--representations track,speed] [--networks lstm,cnn] [--epochs 30]
+        [--train-stride 10] [--test-stride 3] [--out results.csv]
+
+Each TABLE is a ``muas import-adsb`` table; they are combined as ``muas train``
+combines them (ids ``FILE/ID``). Whole flights (the id without import-adsb's
+``-k`` piece number) are split 70/15/15 per source group (a table's name up to its
+first ``_``: ``calibration``, ``gliders``, ...), with the seeded hash of
+``spread_calibration.py``, so the pieces of one flight never straddle parts and
+every group is in the test split. ``--extra`` tables (generated or
+encounter-model traffic) join the training and validation parts only, never
+the test part. Every network is trained with the default preset's settings
+(direct output, 2 x 64 LSTM / 2 x 32 CNN, Adam 1e-3 halved on plateau, 5 m
+history-noise augmentation, mirrored windows), once per representation, on
+training windows taken every ``--train-stride`` steps; early stopping on the
+validation windows. Printed: ADE / FDE / RMSE (the paper's three metrics,
+20 s horizon) on the test windows, pooled over windows and per group, and the
+mean over groups (each kind of flight weighs the same).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from muas.data.combine import combine_tables, source_names
+from muas.data.table import read_table
+from muas.data.windows import Windows, make_windows
+from muas.prediction.base import Predictor, error_metrics
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.pipeline import TrainingPlan, train_settings
+from muas.prediction.training import train_network
+from spread_calibration import group_of, split_flights
+
+
+def concat(parts: list[Windows]) -> Windows:
+    """One set of windows from several (same step)."""
+    first = parts[0]
+    return Windows(
+        history=np.concatenate([p.history for p in parts]),
+        future=np.concatenate([p.future for p in parts]),
+        traj_ids=np.concatenate([p.traj_ids for p in parts]),
+        maneuvers=np.concatenate([p.maneuvers for p in parts]),
+        t0=np.concatenate([p.t0 for p in parts]),
+        step_s=first.step_s,
+    )
+
+
+def metrics_rows(name: str, predicted: np.ndarray, test: Windows, group: np.ndarray) -> list[dict]:
+    rows = []
+    per_group = []
+    for label in ["all", *sorted(set(group))]:
+        mask = np.ones(len(group), bool) if label == "all" else group == label
+        m = error_metrics(predicted[mask], test.future[mask])
+        rows.append(
+            {
+                "model": name,
+                "group": label,
+                "windows": m.n,
+                "ade": m.ade,
+                "fde": m.fde,
+                "rmse": m.rmse,
+            }
+        )
+        if label != "all":
+            per_group.append(m)
+    rows.append(
+        {
+            "model": name,
+            "group": "group-mean",
+            "windows": sum(m.n for m in per_group),
+            "ade": float(np.mean([m.ade for m in per_group])),
+            "fde": float(np.mean([m.fde for m in per_group])),
+            "rmse": float(np.mean([m.rmse for m in per_group])),
+        }
+    )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("tables", nargs="+", type=Path)
+    parser.add_argument("--extra", type=Path, action="append", default=[])
+    parser.add_argument("--representations", default="track,speed")
+    parser.add_argument("--networks", default="lstm,cnn")
+    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--patience", type=int, default=6)
+    parser.add_argument("--train-stride", type=int, default=10)
+    parser.add_argument("--val-stride", type=int, default=10)
+    parser.add_argument("--test-stride", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args()
+
+    table = combine_tables([read_table(p) for p in args.tables], source_names(args.tables), 1.0)
+    ids = sorted(table.frame["traj_id"].unique())
+    part_of = split_flights(ids, seed=args.seed)
+    stride = {"train": args.train_stride, "val": args.val_stride, "test": args.test_stride}
+    windows = {
+        part: make_windows(
+            table, 10, 20, 1.0, stride=stride[part], ids=[i for i in ids if part_of[i] == part]
+        )
+        for part in ("train", "val", "test")
+    }
+    for path in args.extra:
+        extra = read_table(path)
+        extra_ids = sorted(extra.frame["traj_id"].unique())
+        extra_part = split_flights(extra_ids, seed=args.seed, pieces=False)
+        for part in ("train", "val"):
+            # The extra traffic's own test part trains too: only real flights are tested.
+            wanted = (part, "test") if part == "train" else (part,)
+            chosen = [i for i in extra_ids if extra_part[i] in wanted]
+            more = make_windows(extra, 10, 20, 1.0, stride=stride[part], ids=chosen)
+            windows[part] = concat([windows[part], more])
+    train, val, test = windows["train"], windows["val"], windows["test"]
+    group = np.array([group_of(str(i)) for i in test.traj_ids])
+    print(
+        f"windows: {len(train)} train, {len(val)} validation, {len(test)} test; "
+        f"test flights {len({i for i in ids if part_of[i] == 'test'})}; groups "
+        + ", ".join(f"{g} {int((group == g).sum())}" for g in sorted(set(group))),
+        flush=True,
+    )
+    rows: list[dict] = []
+    baselines: list[Predictor] = [ConstantVelocity(), ConstantTurnRate()]
+    for predictor in baselines:
+        rows += metrics_rows(predictor.name, predictor.forecast(test.history).mean, test, group)
+    for representation in args.representations.split(","):
+        for network in args.networks.split(","):
+            plan = TrainingPlan(
+                representation=representation,
+                seed=args.seed,  # type: ignore[arg-type]
+                patience=args.patience,
+                epochs=args.epochs,
+            )
+            settings = train_settings(plan, network)
+            start = time.perf_counter()
+            model, log = train_network(train, val, settings, network)
+            name = f"{network}-{representation}"
+            print(
+                f"{name}: best epoch {log.best_epoch} of {len(log.val_loss)}, "
+                f"{time.perf_counter() - start:.0f} s",
+                flush=True,
+            )
+            rows += metrics_rows(name, model.forecast(test.history).mean, test, group)
+            frame = pd.DataFrame(rows)
+            if args.out:
+                frame.to_csv(args.out, index=False)
+            show = frame[frame.group.isin(["all", "group-mean"])]
+            print(show.round(1).to_string(index=False), flush=True)
+    frame = pd.DataFrame(rows)
+    with pd.option_context("display.width", 200, "display.max_rows", 500):
+        print(frame.round(1).to_string(index=False))
+    if args.out:
+        frame.to_csv(args.out, index=False)
+
+
+if __name__ == "__main__":
+    main()
