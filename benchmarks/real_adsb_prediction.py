@@ -55,7 +55,7 @@ def concat(parts: list[Windows]) -> Windows:
     )
 
 
-def metrics_rows(name: str, predicted: np.ndarray, test: Windows, group: np.ndarray) -> list[dict]:
+def metrics_rows(name: str, predicted: np.ndarray, test: Windows, group: np.ndarray) -> list[dict[str, object]]:
     rows = []
     per_group = []
     for label in ["all", *sorted(set(group))]:
@@ -129,7 +129,7 @@ def main() -> None:
         + ", ".join(f"{g} {int((group == g).sum())}" for g in sorted(set(group))),
         flush=True,
     )
-    rows: list[dict] = []
+    rows: list[dict[str, object]] = []
     baselines: list[Predictor] = [ConstantVelocity(), ConstantTurnRate()]
     for predictor in baselines:
         rows += metrics_rows(predictor.name, predictor.forecast(test.history).mean, test, group)

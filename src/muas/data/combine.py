@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -94,7 +95,7 @@ def combine_tables(
     # Kept where any table has them: the bridging marker (False where absent), and
     # the aircraft address ("" where absent), by which the split keeps an aircraft's
     # pieces in one part.
-    fills = {FLAG_COLUMN: False, AIRCRAFT_COLUMN: ""}
+    fills: dict[str, Any] = {FLAG_COLUMN: False, AIRCRAFT_COLUMN: ""}
     for column in fills:
         if any(column in t.frame.columns for t in tables) and column not in keep:
             keep.append(column)
