@@ -55,7 +55,9 @@ def concat(parts: list[Windows]) -> Windows:
     )
 
 
-def metrics_rows(name: str, predicted: np.ndarray, test: Windows, group: np.ndarray) -> list[dict[str, object]]:
+def metrics_rows(
+    name: str, predicted: np.ndarray, test: Windows, group: np.ndarray
+) -> list[dict[str, object]]:
     rows = []
     per_group = []
     for label in ["all", *sorted(set(group))]:
