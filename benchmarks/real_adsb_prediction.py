@@ -38,8 +38,9 @@ from muas.data.windows import Windows, make_windows
 from muas.prediction.base import Predictor, error_metrics
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.pipeline import TrainingPlan, train_settings
+from muas.prediction.spread import fit_spread
 from muas.prediction.training import train_network
-from spread_calibration import group_of, split_flights
+from spread_calibration import group_of, scores, split_flights
 
 
 def concat(parts: list[Windows]) -> Windows:
@@ -55,14 +56,20 @@ def concat(parts: list[Windows]) -> Windows:
     )
 
 
-def metrics_rows(
-    name: str, predicted: np.ndarray, test: Windows, group: np.ndarray
+def evaluate(
+    name: str, predictor: Predictor, val: Windows, test: Windows, group: np.ndarray
 ) -> list[dict[str, object]]:
+    """ADE / FDE / RMSE per group, and the per-window spread's interval coverage (fitted
+    on the validation windows, as ``muas train`` fits it)."""
+    predicted = predictor.forecast(test.history).mean
+    spread = fit_spread(val.history, val.future, predictor.forecast(val.history).mean)
+    sigma, interval_z = spread.spread(test.history), spread.interval_z
     rows = []
     per_group = []
     for label in ["all", *sorted(set(group))]:
         mask = np.ones(len(group), bool) if label == "all" else group == label
         m = error_metrics(predicted[mask], test.future[mask])
+        cover = scores(predicted[mask] - test.future[mask], sigma[mask], interval_z)
         rows.append(
             {
                 "model": name,
@@ -71,6 +78,9 @@ def metrics_rows(
                 "ade": m.ade,
                 "fde": m.fde,
                 "rmse": m.rmse,
+                "cov68": cover["cov68"],
+                "cov95": cover["cov95"],
+                "nll": cover["nll"],
             }
         )
         if label != "all":
@@ -134,7 +144,7 @@ def main() -> None:
     rows: list[dict[str, object]] = []
     baselines: list[Predictor] = [ConstantVelocity(), ConstantTurnRate()]
     for predictor in baselines:
-        rows += metrics_rows(predictor.name, predictor.forecast(test.history).mean, test, group)
+        rows += evaluate(predictor.name, predictor, val, test, group)
     for representation in args.representations.split(","):
         for network in args.networks.split(","):
             plan = TrainingPlan(
@@ -152,15 +162,15 @@ def main() -> None:
                 f"{time.perf_counter() - start:.0f} s",
                 flush=True,
             )
-            rows += metrics_rows(name, model.forecast(test.history).mean, test, group)
+            rows += evaluate(name, model, val, test, group)
             frame = pd.DataFrame(rows)
             if args.out:
                 frame.to_csv(args.out, index=False)
             show = frame[frame.group.isin(["all", "group-mean"])]
-            print(show.round(1).to_string(index=False), flush=True)
+            print(show.round(3).to_string(index=False), flush=True)
     frame = pd.DataFrame(rows)
     with pd.option_context("display.width", 200, "display.max_rows", 500):
-        print(frame.round(1).to_string(index=False))
+        print(frame.round(3).to_string(index=False))
     if args.out:
         frame.to_csv(args.out, index=False)
 
