@@ -26,7 +26,7 @@ def test_scaler_round_trip_and_range() -> None:
     assert MinMaxScaler.from_dict(scaler.to_dict()) == scaler
 
 
-@pytest.mark.parametrize("name", ["absolute", "track", "speed"])
+@pytest.mark.parametrize("name", ["absolute", "track", "speed", "ctr-residual"])
 def test_targets_map_back_to_the_future(name: str) -> None:
     rng = np.random.default_rng(1)
     history = np.cumsum(rng.normal(0, 30, (8, 10, 3)), axis=1)
@@ -36,6 +36,19 @@ def test_targets_map_back_to_the_future(name: str) -> None:
     np.testing.assert_allclose(representation.positions(history, outputs), future, atol=1e-9)
     restored = representation_from_dict(representation.to_dict())
     np.testing.assert_allclose(restored.positions(history, outputs), future, atol=1e-9)
+
+
+def test_a_ctr_residual_network_that_outputs_zero_is_ctr() -> None:
+    from muas.prediction.kinematic import ConstantTurnRate
+
+    history = np.stack([_turn(60.0, 3.0, 40.0, (0.0, 0.0, 300.0))[:10]])
+    noisy = history + np.random.default_rng(2).normal(0, 5, history.shape)
+    representation = fit_representation("ctr-residual", noisy, noisy)
+    ctr = ConstantTurnRate().forecast(noisy).mean
+    positions = representation.positions(noisy, np.zeros((1, 20, 3)))
+    np.testing.assert_allclose(positions, ctr, atol=1e-9)
+    # The inputs are the speed representation's (four channels).
+    assert representation.inputs(noisy).shape == (1, 9, 4)
 
 
 def test_track_outputs_are_relative_to_the_last_sample() -> None:

@@ -22,7 +22,14 @@ training split (gliders, GA and airliners behave differently). A history
 scaled by c about its last sample gives the forecast scaled by c (the fourth
 channel aside), exactly.
 
-In all three, output k is the position k steps ahead, so one network shape serves
+``ctr-residual`` (the network corrects a physical forecast): the inputs of
+``speed``; the outputs are the differences between the future and the
+constant-turn-rate forecast (:class:`muas.prediction.kinematic.ConstantTurnRate`)
+from the same history, in the same frame and units. A network that outputs
+zero is CTR exactly, so the network only has to learn where real flight
+departs from a steady turn (CTR is the strongest baseline on real ADS-B).
+
+In all of them, output k is the position k steps ahead, so one network shape serves
 one-step (k = 1 only) and direct (all H at once) outputs.
 """
 
@@ -35,10 +42,11 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from muas.errors import MuasInputError
+from muas.prediction.kinematic import ConstantTurnRate
 from muas.types import FloatArray
 
-RepresentationName = Literal["absolute", "track", "speed"]
-REPRESENTATIONS: tuple[RepresentationName, ...] = ("absolute", "track", "speed")
+RepresentationName = Literal["absolute", "track", "speed", "ctr-residual"]
+REPRESENTATIONS: tuple[RepresentationName, ...] = ("absolute", "track", "speed", "ctr-residual")
 
 
 @dataclass(frozen=True)
@@ -233,6 +241,39 @@ class SpeedNormalised:
         }
 
 
+@dataclass(frozen=True)
+class CtrResidual:
+    """The ``speed`` input; outputs are corrections to the CTR forecast, in its units."""
+
+    speed: SpeedNormalised
+    name: str = "ctr-residual"
+
+    @classmethod
+    def fit(cls, history: FloatArray, future: FloatArray) -> CtrResidual:
+        return cls(SpeedNormalised.fit(history, future))
+
+    @staticmethod
+    def _ctr(history: FloatArray, steps: int) -> FloatArray:
+        mean: FloatArray = ConstantTurnRate(history.shape[1], steps, 1.0).forecast(history).mean
+        return mean
+
+    def inputs(self, history: FloatArray) -> FloatArray:
+        return self.speed.inputs(history)
+
+    def targets(self, history: FloatArray, future: FloatArray) -> FloatArray:
+        return self.speed._scaled(future - self._ctr(history, future.shape[1]), history)
+
+    def positions(self, history: FloatArray, outputs: FloatArray) -> FloatArray:
+        correction = rotate(
+            outputs * self.speed._speed(history)[:, None, None], track_angle(history)
+        )
+        result: FloatArray = self._ctr(history, outputs.shape[1]) + correction
+        return result
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self.speed.to_dict(), "name": self.name}
+
+
 def fit_representation(
     name: RepresentationName, history: FloatArray, future: FloatArray
 ) -> Representation:
@@ -241,6 +282,8 @@ def fit_representation(
         return AbsoluteMinMax.fit(history, future)
     if name == "speed":
         return SpeedNormalised.fit(history, future)
+    if name == "ctr-residual":
+        return CtrResidual.fit(history, future)
     if name != "track":
         raise MuasInputError(f"unknown representation {name!r} ({', '.join(REPRESENTATIONS)})")
     return TrackAligned.fit(history, future)
@@ -253,6 +296,7 @@ def representation_from_dict(data: dict[str, Any]) -> Representation:
     if data["name"] == "track":
         x, y, z = (float(v) for v in data["scale"])
         return TrackAligned((x, y, z))
-    if data["name"] == "speed":
-        return SpeedNormalised(float(data["log_speed_mean"]), float(data["log_speed_std"]))
+    if data["name"] in ("speed", "ctr-residual"):
+        speed = SpeedNormalised(float(data["log_speed_mean"]), float(data["log_speed_std"]))
+        return speed if data["name"] == "speed" else CtrResidual(speed)
     raise ValueError(f"unknown representation {data['name']!r}")
