@@ -166,19 +166,19 @@ def test_tracker_filters_noisy_measurements(small_bundle: ModelBundle) -> None:
     assert np.mean(errors_filtered) < np.mean(errors_raw)
 
 
-def test_the_speed_representation_trains_saves_and_loads(
-    small_dataset: TrajectoryTable, tmp_path: Path
+@pytest.mark.parametrize("name", ["speed", "ctr-residual"])
+def test_the_speed_representations_train_save_and_load(
+    small_dataset: TrajectoryTable, tmp_path: Path, name: str
 ) -> None:
     from muas.prediction.pipeline import TrainingPlan, train_models
-    from muas.prediction.representation import SpeedNormalised
     from muas.prediction.store import save_bundle
 
-    plan = TrainingPlan(epochs=2, seed=0, networks=("cnn",), representation="speed")
+    plan = TrainingPlan(epochs=2, seed=0, networks=("cnn",), representation=name)  # type: ignore[arg-type]
     bundle = train_models(small_dataset, plan)
     cnn = bundle.predictors["cnn"]
     assert isinstance(cnn, NeuralPredictor)
-    assert isinstance(cnn.representation, SpeedNormalised)
-    assert bundle.train_settings["cnn"].representation == "speed"
+    assert cnn.representation.name == name
+    assert bundle.train_settings["cnn"].representation == name
     loaded = load_bundle(save_bundle(bundle, tmp_path / "model"))
     config = json.loads((tmp_path / "model" / "config.json").read_text())
     assert config["networks"]["cnn"]["input_channels"] == 4
