@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from muas.data.combine import combine_tables, source_names
 from muas.data.table import read_table
 from muas.data.windows import Windows, make_windows
-from muas.prediction.base import Predictor, error_metrics
+from muas.prediction.base import Forecast, Predictor, error_metrics
 from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.pipeline import TrainingPlan, train_settings
 from muas.prediction.spread import fit_spread
@@ -54,6 +54,25 @@ def concat(parts: list[Windows]) -> Windows:
         t0=np.concatenate([p.t0 for p in parts]),
         step_s=first.step_s,
     )
+
+
+class Blend:
+    """Exploratory stacking: CTR + w(t)·(network − CTR), w per step fitted on validation
+    by least squares (w = 0: CTR, w = 1: the network)."""
+
+    def __init__(self, network: Predictor, val: Windows) -> None:
+        self.network, self.ctr = network, ConstantTurnRate()
+        base = self.ctr.forecast(val.history).mean
+        delta = network.forecast(val.history).mean - base
+        target = val.future - base
+        self.weight = np.sum(delta * target, axis=(0, 2)) / np.sum(delta**2, axis=(0, 2))
+
+    def forecast(self, history: np.ndarray) -> Forecast:
+        base = self.ctr.forecast(history)
+        mean = base.mean + self.weight[None, :, None] * (
+            self.network.forecast(history).mean - base.mean
+        )
+        return Forecast(mean=mean, rmse=base.rmse)
 
 
 def evaluate(
@@ -163,6 +182,9 @@ def main() -> None:
                 flush=True,
             )
             rows += evaluate(name, model, val, test, group)
+            blend = Blend(model, val)
+            print(f"{name}+ctr blend weights {np.round(blend.weight[[0, 4, 9, 19]], 2)}")
+            rows += evaluate(f"{name}+ctr", blend, val, test, group)  # type: ignore[arg-type]
             frame = pd.DataFrame(rows)
             if args.out:
                 frame.to_csv(args.out, index=False)
