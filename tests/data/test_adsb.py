@@ -267,6 +267,20 @@ def test_unreadable_inputs(tmp_path: Path, adsb_dir: Path) -> None:
         import_state_vectors([tmp_path / "x.txt"])
 
 
+def test_the_reporting_step_is_recorded_and_a_coarse_feed_is_noted(adsb_dir: Path) -> None:
+    ajaccio, coarse = import_state_vectors([adsb_dir / "ajaccio.json.gz"])
+    assert ajaccio.metadata["report_step_s"] == pytest.approx(5.0, abs=0.5)
+    note = coarse.coarse_note(1.0)
+    assert note is not None
+    assert "report every 5 s" in note
+    assert "interpolation" in note
+    zurich, fine = import_state_vectors([adsb_dir / "rega_zh.json.gz"])
+    assert zurich.metadata["report_step_s"] == pytest.approx(1.0, abs=0.1)
+    assert fine.coarse_note(1.0) is None
+    # A coarser output step than the reports: nothing to note.
+    assert coarse.coarse_note(5.0) is None
+
+
 def test_coarse_feed_hint(adsb_dir: Path) -> None:
     settings = AdsbImportSettings(min_duration_s=100_000.0)
     with pytest.raises(AdsbInputError, match=r"no trajectory is left after cleaning"):

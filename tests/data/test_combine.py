@@ -55,6 +55,13 @@ def test_generated_and_real_adsb_combine(small_dataset, adsb_dir: Path) -> None:
     by_source = combined.frame["traj_id"].str.split("/").str[0].value_counts()
     assert by_source["jsbsim"] == len(small_dataset)
     assert by_source["rega_zh"] == len(real)
+    # The aircraft address survives for the split (empty for generated rows), and the
+    # real source's reporting step is listed with it.
+    icao = combined.frame.groupby(combined.frame["traj_id"].str.split("/").str[0])["icao24"]
+    assert set(icao.first()) == {"", str(real.frame["icao24"].iloc[0])}
+    sources = {s["name"]: s for s in combined.metadata["sources"]}
+    assert sources["rega_zh"]["report_step_s"] == pytest.approx(1.0, abs=0.1)
+    assert "report_step_s" not in sources["jsbsim"]
 
 
 def test_one_table_is_returned_as_it_is() -> None:

@@ -170,6 +170,9 @@ def import_adsb(
     table, summary = import_state_vectors(iter_inputs(inputs), settings)
     write_table(table, out)
     click.echo("\n".join(summary.lines()))
+    note = summary.coarse_note(dt_s)
+    if note:
+        click.echo(note)
     click.echo(f"wrote {out}")
 
 

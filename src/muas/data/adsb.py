@@ -188,6 +188,16 @@ class AdsbImportSummary:
         out.append(f"wrote {self.trajectories} trajectories, {self.rows_written} rows")
         return out
 
+    def coarse_note(self, dt_s: float) -> str | None:
+        """A line saying the rows between reports are interpolated, when reports are
+        coarser than the output step ``dt_s``; else None."""
+        if not math.isfinite(self.median_input_step_s) or self.median_input_step_s <= 1.5 * dt_s:
+            return None
+        return (
+            f"note: the aircraft report every {self.median_input_step_s:.3g} s (median): the "
+            f"{dt_s:g} s rows between reports are linear interpolation, not measurements"
+        )
+
 
 def import_state_vectors(
     inputs: Sequence[Any], settings: AdsbImportSettings | None = None
@@ -238,6 +248,9 @@ def import_state_vectors(
         "time_origin_utc_s": time_origin,
         "time_origin_utc": pd.Timestamp(time_origin, unit="s", tz="UTC").isoformat(),
         "altitude": settings.altitude,
+        # The reports' own median interval: where it is coarser than dt_s, the rows
+        # between reports are linear interpolation (muas train says so per source).
+        "report_step_s": summary.median_input_step_s,
     }
     table = TrajectoryTable.from_frame(out, origin, metadata, source="imported ADS-B")
     return table, summary

@@ -117,6 +117,11 @@ def combine_tables(
             "rows": len(original),
             "trajectories": original.n_trajectories,
             "step_s": round(median_step(original), 6),
+            **(
+                {"report_step_s": original.metadata["report_step_s"]}
+                if "report_step_s" in original.metadata
+                else {}
+            ),
         }
         for original, name in zip(tables, names, strict=True)
     ]

@@ -195,6 +195,25 @@ def split_windows(
     }
 
 
+def _note_coarse_reports(table: TrajectoryTable, step_s: float) -> None:
+    """Log each imported ADS-B source whose reports are coarser than the model's step:
+    its windows are then mostly interpolation between reports (the network learns
+    from them as they are; see docs/prediction.md)."""
+    sources = table.metadata.get("sources") or [
+        {"name": "the data", "report_step_s": table.metadata.get("report_step_s")}
+    ]
+    for source in sources:
+        report = source.get("report_step_s")
+        if isinstance(report, int | float) and report > 1.5 * step_s:
+            log.info(
+                "%s: reports every %.3g s (median); its %g s samples between reports are "
+                "linear interpolation",
+                source["name"],
+                report,
+                step_s,
+            )
+
+
 def train_models(
     table: TrajectoryTable,
     plan: TrainingPlan,
@@ -216,6 +235,7 @@ def train_models(
     log.info(
         "windows: %d train, %d validation, %d test", len(train), len(val), len(windows["test"])
     )
+    _note_coarse_reports(table, plan.step_s)
     predictors: dict[str, Predictor] = {}
     for baseline in (
         ConstantVelocity(plan.history, plan.horizon, plan.step_s),
