@@ -124,6 +124,7 @@ def main() -> None:
     parser.add_argument("--representations", default="track,speed")
     parser.add_argument("--networks", default="lstm,cnn")
     parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--loss", default="mse", choices=["mse", "displacement"])
     parser.add_argument("--patience", type=int, default=6)
     parser.add_argument("--train-stride", type=int, default=10)
     parser.add_argument("--val-stride", type=int, default=10)
@@ -171,11 +172,12 @@ def main() -> None:
                 seed=args.seed,  # type: ignore[arg-type]
                 patience=args.patience,
                 epochs=args.epochs,
+                loss=args.loss,
             )
             settings = train_settings(plan, network)
             start = time.perf_counter()
             model, log = train_network(train, val, settings, network)
-            name = f"{network}-{representation}"
+            name = f"{network}-{representation}" + ("-ade" if args.loss != "mse" else "")
             print(
                 f"{name}: best epoch {log.best_epoch} of {len(log.val_loss)}, "
                 f"{time.perf_counter() - start:.0f} s",

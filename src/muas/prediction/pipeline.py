@@ -31,7 +31,14 @@ from muas.prediction.priors import SpreadKind, check_spread_kind
 from muas.prediction.registry import NETWORKS
 from muas.prediction.representation import REPRESENTATIONS, RepresentationName
 from muas.prediction.spread import SpreadModel, WithSpread, fit_spread
-from muas.prediction.training import EpochCallback, TrainLog, TrainSettings, train_network
+from muas.prediction.training import (
+    LOSSES,
+    EpochCallback,
+    LossName,
+    TrainLog,
+    TrainSettings,
+    train_network,
+)
 
 log = logging.getLogger("muas")
 
@@ -52,6 +59,8 @@ class Preset:
     """Resampling phases for training windows (1: none)."""
     history_noise_m: float = 0.0
     """Noise augmentation of training histories (see TrainSettings)."""
+    loss: LossName = "mse"
+    """Training loss (see TrainSettings): the paper's MSE, or the displacement (ADE)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -82,6 +91,8 @@ class TrainingPlan:
     patience: int = 10
     representation: RepresentationName | None = None
     """Override the preset's input representation (``absolute``, ``track``, ``speed``)."""
+    loss: LossName | None = None
+    """Override the preset's training loss (``mse``, ``displacement``)."""
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
@@ -96,6 +107,8 @@ class TrainingPlan:
                 f"unknown representation {self.representation!r} "
                 f"(choose from {', '.join(REPRESENTATIONS)})"
             )
+        if self.loss is not None and self.loss not in LOSSES:
+            raise MuasInputError(f"unknown loss {self.loss!r} (choose from {', '.join(LOSSES)})")
         if self.epochs is not None and self.epochs < 1:
             raise MuasInputError(f"--epochs must be >= 1, got {self.epochs}")
 
@@ -173,6 +186,7 @@ def train_settings(plan: TrainingPlan, architecture: str) -> TrainSettings:
         learning_rate=preset.learning_rate,
         max_epochs=plan.epochs or preset.max_epochs,
         history_noise_m=preset.history_noise_m,
+        loss=plan.loss or preset.loss,
         patience=plan.patience,
         seed=plan.seed,
     )

@@ -102,6 +102,11 @@ class Representation(Protocol):
         """Positions (n, H, 3) from network outputs (n, H, 3)."""
         ...
 
+    def metres(self, history: FloatArray) -> FloatArray:
+        """Metres per output unit (n, 1, 3): an output error e is a position error of
+        e·metres up to a rotation about the vertical (for a displacement loss)."""
+        ...
+
     def to_dict(self) -> dict[str, Any]: ...
 
 
@@ -124,6 +129,10 @@ class AbsoluteMinMax:
 
     def positions(self, history: FloatArray, outputs: FloatArray) -> FloatArray:
         return self.scaler.inverse(outputs)
+
+    def metres(self, history: FloatArray) -> FloatArray:
+        span = np.asarray(self.scaler.high) - np.asarray(self.scaler.low)
+        return np.broadcast_to(span, (len(history), 1, 3)).copy()
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "scaler": self.scaler.to_dict()}
@@ -177,6 +186,9 @@ class TrackAligned:
         relative = rotate(outputs * np.asarray(self.scale), track_angle(history))
         result: FloatArray = history[:, -1:] + relative
         return result
+
+    def metres(self, history: FloatArray) -> FloatArray:
+        return np.broadcast_to(np.asarray(self.scale), (len(history), 1, 3)).copy()
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "scale": list(self.scale)}
@@ -233,6 +245,9 @@ class SpeedNormalised:
         result: FloatArray = history[:, -1:] + relative
         return result
 
+    def metres(self, history: FloatArray) -> FloatArray:
+        return np.repeat(self._speed(history)[:, None, None], 3, axis=2)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
@@ -269,6 +284,9 @@ class CtrResidual:
         )
         result: FloatArray = self._ctr(history, outputs.shape[1]) + correction
         return result
+
+    def metres(self, history: FloatArray) -> FloatArray:
+        return self.speed.metres(history)
 
     def to_dict(self) -> dict[str, Any]:
         return {**self.speed.to_dict(), "name": self.name}

@@ -6,7 +6,7 @@ import copy
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -19,6 +19,9 @@ from muas.prediction.representation import RepresentationName, fit_representatio
 
 EpochCallback = Callable[[int, float, float], None]
 """Called after each epoch with (epoch, train loss, validation loss)."""
+
+LossName = Literal["mse", "displacement"]
+LOSSES: tuple[LossName, ...] = ("mse", "displacement")
 
 
 @dataclass(frozen=True)
@@ -39,9 +42,16 @@ class TrainSettings:
     mirror: bool = True
     """With a track-aligned input, also train on every window mirrored about its track
     (a left turn becomes a right turn): a physically valid maneuver for free."""
+    loss: LossName = "mse"
+    """``mse`` (the paper): mean squared output error, which weighs the worst windows
+    most. ``displacement``: the mean Euclidean position error in metres over every
+    window and step, i.e. the ADE itself (outputs mapped to metres by the
+    representation's :meth:`metres`); validation and early stopping use the same."""
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if self.loss not in LOSSES:
+            raise MuasInputError(f"unknown loss {self.loss!r} (choose from {', '.join(LOSSES)})")
         if self.max_epochs < 1:
             raise MuasInputError(f"--epochs must be >= 1, got {self.max_epochs}")
         if self.batch_size < 1 or self.learning_rate <= 0:
@@ -65,10 +75,25 @@ class TrainLog:
         return asdict(self)
 
 
-def _tensors(
-    predictor_inputs: np.ndarray, targets: np.ndarray
-) -> tuple[torch.Tensor, torch.Tensor]:
-    return torch.from_numpy(predictor_inputs).float(), torch.from_numpy(targets).float()
+def _tensors(*arrays: np.ndarray) -> tuple[torch.Tensor, ...]:
+    return tuple(torch.from_numpy(np.ascontiguousarray(a)).float() for a in arrays)
+
+
+def _loss_function(
+    name: LossName, metres_scale: float
+) -> Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]:
+    """Loss of outputs vs targets (n, H, 3) with metres per unit (n, 1, 3)."""
+    if name == "mse":
+        mse = torch.nn.MSELoss()
+        return lambda out, target, metres: mse(out, target)
+
+    def displacement(out: torch.Tensor, target: torch.Tensor, metres: torch.Tensor) -> torch.Tensor:
+        # Divided by a fixed typical scale so that the loss is O(1) like the MSE's;
+        # the small floor keeps the gradient finite at a perfect forecast.
+        squared = (((out - target) * metres) ** 2).sum(dim=-1)
+        return torch.sqrt(squared + 1e-6).mean() / metres_scale
+
+    return displacement
 
 
 def train_network(
@@ -91,20 +116,21 @@ def train_network(
     representation = fit_representation(settings.representation, train.history, train.future)
     out_steps = settings.network.out_steps
 
-    def prepare(windows: Windows) -> tuple[torch.Tensor, torch.Tensor]:
+    def prepare(windows: Windows) -> tuple[torch.Tensor, ...]:
         inputs = representation.inputs(windows.history)
         targets = representation.targets(windows.history, windows.future)[:, :out_steps]
-        return _tensors(inputs, targets)
+        return _tensors(inputs, targets, representation.metres(windows.history))
 
-    x_train, y_train = prepare(train)
+    x_train, y_train, m_train = prepare(train)
     if settings.history_noise_m > 0:
         rng = np.random.default_rng(settings.seed)
         sigma = rng.uniform(0, settings.history_noise_m, (len(train), 1, 1))
         noisy = replace(
             train, history=train.history + sigma * rng.standard_normal(train.history.shape)
         )
-        x_noisy, y_noisy = prepare(noisy)
+        x_noisy, y_noisy, m_noisy = prepare(noisy)
         x_train, y_train = torch.cat([x_train, x_noisy]), torch.cat([y_train, y_noisy])
+        m_train = torch.cat([m_train, m_noisy])
     if settings.mirror and representation.name != "absolute":
         flip = torch.tensor([1.0, -1.0, 1.0])
         # Only the cross-track channel changes sign (a speed channel does not).
@@ -112,14 +138,15 @@ def train_network(
         flip_in[1] = -1.0
         x_train = torch.cat([x_train, x_train * flip_in])
         y_train = torch.cat([y_train, y_train * flip])
-    x_val, y_val = prepare(val)
+        m_train = torch.cat([m_train, m_train])
+    x_val, y_val, m_val = prepare(val)
     net = SequenceNet(
         settings.network, input_length=x_train.shape[1], input_channels=x_train.shape[2]
     )
     optimiser = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
     # Halve the step when validation stalls: fast early progress, fine convergence late.
     schedule = torch.optim.lr_scheduler.ReduceLROnPlateau(optimiser, factor=0.5, patience=3)
-    loss_fn = torch.nn.MSELoss()
+    loss_fn = _loss_function(settings.loss, float(m_train.mean()))
     log = TrainLog()
     best_loss, best_state, stale = float("inf"), copy.deepcopy(net.state_dict()), 0
     start = time.perf_counter()
@@ -131,15 +158,15 @@ def train_network(
         for first in range(0, len(order), settings.batch_size):
             batch = order[first : first + settings.batch_size]
             optimiser.zero_grad()
-            loss = loss_fn(net(x_train[batch]), y_train[batch])
-            loss.backward()
+            loss = loss_fn(net(x_train[batch]), y_train[batch], m_train[batch])
+            loss.backward()  # type: ignore[no-untyped-call]
             optimiser.step()
             total += float(loss.detach()) * len(batch)
         net.eval()
         with torch.no_grad():
             val_loss = float(
                 sum(
-                    loss_fn(net(x_val[i : i + 4096]), y_val[i : i + 4096])
+                    loss_fn(net(x_val[i : i + 4096]), y_val[i : i + 4096], m_val[i : i + 4096])
                     * len(x_val[i : i + 4096])
                     for i in range(0, len(x_val), 4096)
                 )
