@@ -297,9 +297,12 @@ def test_train_on_generated_and_real_tables(small_dataset, adsb_dir: Path, tmp_p
     write_table(import_state_vectors([adsb_dir / "rega_zh.json.gz"])[0], real)
     out = tmp_path / "models"
     args = ("--data", str(generated), "--data", str(real), "--network", "cnn", "--epochs", "1")
-    result = muas("train", *args, "--out", str(out))
+    options = ("--loss", "displacement", "--representation", "ctr-residual")
+    result = muas("train", *args, *options, "--out", str(out))
     assert result.returncode == 0, result.stderr
     config = json.loads((out / "config.json").read_text())
+    assert config["networks"]["cnn"]["train"]["loss"] == "displacement"
+    assert config["networks"]["cnn"]["train"]["representation"] == "ctr-residual"
     sources = config["data"]["sources"]
     assert [s["name"] for s in sources] == ["jsbsim", "rega_zh"]
     assert [s["step_s"] for s in sources] == [0.1, 1.0]

@@ -38,6 +38,20 @@ def test_targets_map_back_to_the_future(name: str) -> None:
     np.testing.assert_allclose(restored.positions(history, outputs), future, atol=1e-9)
 
 
+@pytest.mark.parametrize("name", ["absolute", "track", "speed", "ctr-residual"])
+def test_metres_turn_output_errors_into_position_errors(name: str) -> None:
+    # The displacement loss measures output errors in metres: for every
+    # representation, |(y1 - y2) * metres| is the distance between the positions.
+    rng = np.random.default_rng(4)
+    history = np.cumsum(rng.normal(0, 30, (6, 10, 3)), axis=1)
+    future = history[:, -1:] + np.cumsum(rng.normal(0, 30, (6, 20, 3)), axis=1)
+    other = future + rng.normal(0, 50, future.shape)
+    representation = fit_representation(name, history, future)  # type: ignore[arg-type]
+    gap = representation.targets(history, future) - representation.targets(history, other)
+    distance = np.linalg.norm(gap * representation.metres(history), axis=-1)
+    np.testing.assert_allclose(distance, np.linalg.norm(future - other, axis=-1), rtol=1e-9)
+
+
 def test_a_ctr_residual_network_that_outputs_zero_is_ctr() -> None:
     from muas.prediction.kinematic import ConstantTurnRate
 

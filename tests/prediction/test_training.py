@@ -208,3 +208,13 @@ def test_a_model_directory_without_input_channels_loads_with_three(
             small_bundle.predictors[name].forecast(history).mean,
             rtol=1e-6,
         )
+
+
+def test_an_unknown_loss_is_refused_by_name() -> None:
+    from muas.prediction.pipeline import TrainingPlan
+    from muas.prediction.training import TrainSettings
+
+    with pytest.raises(MuasInputError, match="unknown loss 'l1'"):
+        TrainSettings(loss="l1")  # type: ignore[arg-type]
+    with pytest.raises(MuasInputError, match="unknown loss 'l1'"):
+        TrainingPlan(loss="l1")  # type: ignore[arg-type]

@@ -28,7 +28,7 @@ from muas.prediction.registry import NETWORKS
 from muas.prediction.representation import REPRESENTATIONS
 from muas.prediction.spread import WithSpread
 from muas.prediction.store import load_bundle, save_bundle
-from muas.prediction.training import EpochCallback
+from muas.prediction.training import LOSSES, EpochCallback
 from muas.reporting.figures import prediction_figures
 from muas.reporting.tables import table2_markdown
 
@@ -60,7 +60,15 @@ log = logging.getLogger("muas")
     type=click.Choice(REPRESENTATIONS),
     default=None,
     help="Override the preset's network input: absolute (the paper's), track (heading- "
-    "and position-invariant), speed (also speed-invariant, the speed as an input).",
+    "and position-invariant), speed (also speed-invariant, the speed as an input), "
+    "ctr-residual (the speed input; the network corrects the CTR forecast).",
+)
+@click.option(
+    "--loss",
+    type=click.Choice(LOSSES),
+    default=None,
+    help="Override the preset's training loss: mse (the paper's) or displacement (the "
+    "mean position error in metres, i.e. the ADE).",
 )
 @click.option(
     "--seed", default=0, show_default=True, type=int, help="Split, init and shuffle seed."
@@ -80,13 +88,14 @@ def train(
     preset: str,
     epochs: int | None,
     representation: str | None,
+    loss: str | None,
     seed: int,
     networks: tuple[str, ...],
 ) -> None:
     """Train the CNN, LSTM and EKF-LSTM and calibrate CV, CTR and EKF.
 
     The data are split by trajectory (70/15/15 per maneuver class, seeded);
-    networks train with MSE and Adam, batch 32, shuffled, keeping the best
+    networks train with the preset's loss and Adam, batch 32, shuffled, keeping the best
     validation checkpoint. The model directory holds weights, scalers,
     settings, validation RMSE(t) of every model, and the split.
 
@@ -102,6 +111,7 @@ def train(
         seed=seed,
         networks=networks,
         representation=representation,  # type: ignore[arg-type]
+        loss=loss,  # type: ignore[arg-type]
     )
     names = source_names(data)
     table = combine_tables([read_table(p) for p in data], names, plan.step_s)
