@@ -188,24 +188,29 @@ def test_the_speed_representations_train_save_and_load(
     )
 
 
-def test_a_model_directory_without_input_channels_loads_with_three(
-    saved_bundle: Path, small_bundle: ModelBundle, tmp_path: Path
+def test_a_model_directory_without_input_channels_or_loss_loads(
+    small_dataset: TrajectoryTable, tmp_path: Path
 ) -> None:
-    # Directories written before the speed representation have no input_channels.
-    import shutil
+    # Directories written before the speed representation have no input_channels
+    # (their track input has three), and before the loss option no loss (MSE).
+    from muas.prediction.pipeline import TrainingPlan, train_models
+    from muas.prediction.store import save_bundle
 
-    old = tmp_path / "old"
-    shutil.copytree(saved_bundle, old)
+    plan = TrainingPlan(epochs=1, seed=0, networks=("cnn",), representation="track", loss="mse")
+    bundle = train_models(small_dataset, plan)
+    old = save_bundle(bundle, tmp_path / "old")
     config = json.loads((old / "config.json").read_text())
     for spec in config["networks"].values():
         assert spec.pop("input_channels") == 3
+        assert spec["train"].pop("loss") == "mse"
     (old / "config.json").write_text(json.dumps(config))
     history = np.cumsum(np.ones((2, 10, 3)) * [35.0, 10.0, 0.5], axis=1)
     loaded = load_bundle(old)
+    assert loaded.train_settings["cnn"].loss == "mse"
     for name in config["networks"]:
         np.testing.assert_allclose(
             loaded.predictors[name].forecast(history).mean,
-            small_bundle.predictors[name].forecast(history).mean,
+            bundle.predictors[name].forecast(history).mean,
             rtol=1e-6,
         )
 

@@ -24,7 +24,7 @@ from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import TrainingPlan, train_settings
 from muas.prediction.priors import physical_predictor, prior_spread
-from muas.prediction.representation import TrackAligned
+from muas.prediction.representation import Representation, SpeedNormalised, TrackAligned
 from muas.prediction.spread import WithSpread
 from muas.prediction.training import train_network
 from muas.risk import TdcEstimator, TdcSettings
@@ -117,13 +117,23 @@ def _predictors(quick: bool) -> dict[str, Predictor]:
     """Every Table 2 predictor at the default preset's size (untrained weights: latency only)."""
     settings = train_settings(TrainingPlan(), "lstm")
     cnn_settings = train_settings(TrainingPlan(), "cnn")
-    representation = TrackAligned((40.0, 5.0, 2.0))
+    # The preset's representation, so that the latency is the default model's.
+    representation: Representation = (
+        SpeedNormalised(3.5, 0.5)
+        if settings.representation == "speed"
+        else TrackAligned((40.0, 5.0, 2.0))
+    )
+    channels = representation.inputs(np.zeros((1, settings.network.history, 3))).shape[2]
     horizon = settings.network.horizon
     lstm = NeuralPredictor(
-        SequenceNet(settings.network, 9), representation, 1.0, np.ones(horizon), "lstm"
+        SequenceNet(settings.network, 9, channels), representation, 1.0, np.ones(horizon), "lstm"
     )
     cnn = NeuralPredictor(
-        SequenceNet(cnn_settings.network, 9), representation, 1.0, np.ones(horizon), "cnn"
+        SequenceNet(cnn_settings.network, 9, channels),
+        representation,
+        1.0,
+        np.ones(horizon),
+        "cnn",
     )
     return {
         "cv": ConstantVelocity(),

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -138,11 +139,26 @@ class AbsoluteMinMax:
         return {"name": self.name, "scaler": self.scaler.to_dict()}
 
 
+@lru_cache(maxsize=8)
+def _slope_weights(length: int) -> FloatArray:
+    """Weights (L,) whose dot product with L equally spaced samples is their
+    least-squares slope per step (read-only, cached)."""
+    steps = np.arange(length, dtype=float)
+    centred = steps - steps.mean()
+    weights: FloatArray = centred / np.sum(centred**2)
+    weights.flags.writeable = False
+    return weights
+
+
+def ground_velocity(history: FloatArray) -> FloatArray:
+    """Least-squares horizontal velocity (n, 2) of histories (n, L, 3), metres per step."""
+    velocity: FloatArray = _slope_weights(history.shape[1]) @ history[..., :2]
+    return velocity
+
+
 def track_angle(history: FloatArray) -> FloatArray:
     """Angle (rad, from east, anticlockwise) of the least-squares ground track; (n,)."""
-    steps = np.arange(history.shape[1], dtype=float)
-    centred = steps - steps.mean()
-    velocity = np.einsum("l,nld->nd", centred, history[..., :2])
+    velocity = ground_velocity(history)
     angle: FloatArray = np.arctan2(velocity[:, 1], velocity[:, 0])
     return angle
 
@@ -200,9 +216,7 @@ MIN_SPEED_M_PER_STEP = 0.5
 
 def ground_speed(history: FloatArray) -> FloatArray:
     """Least-squares ground speed (n,) of histories (n, L, 3), metres per step."""
-    steps = np.arange(history.shape[1], dtype=float)
-    centred = steps - steps.mean()
-    velocity = np.einsum("l,nld->nd", centred, history[..., :2]) / np.sum(centred**2)
+    velocity = ground_velocity(history)
     speed: FloatArray = np.hypot(velocity[:, 0], velocity[:, 1])
     return speed
 
@@ -221,27 +235,37 @@ class SpeedNormalised:
         return cls(float(np.mean(log_speed)), max(float(np.std(log_speed)), 1e-3))
 
     @staticmethod
-    def _speed(history: FloatArray) -> FloatArray:
-        result: FloatArray = np.maximum(ground_speed(history), MIN_SPEED_M_PER_STEP)
-        return result
+    def _frame(history: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Track angle (n,) and floored ground speed (n,) of each history, from one fit."""
+        velocity = ground_velocity(history)
+        angle: FloatArray = np.arctan2(velocity[:, 1], velocity[:, 0])
+        speed: FloatArray = np.maximum(
+            np.hypot(velocity[:, 0], velocity[:, 1]), MIN_SPEED_M_PER_STEP
+        )
+        return angle, speed
+
+    @classmethod
+    def _speed(cls, history: FloatArray) -> FloatArray:
+        return cls._frame(history)[1]
 
     def _scaled(self, vectors: FloatArray, history: FloatArray) -> FloatArray:
-        scaled: FloatArray = (
-            rotate(vectors, -track_angle(history)) / self._speed(history)[:, None, None]
-        )
+        angle, speed = self._frame(history)
+        scaled: FloatArray = rotate(vectors, -angle) / speed[:, None, None]
         return scaled
 
     def inputs(self, history: FloatArray) -> FloatArray:
-        steps = self._scaled(np.diff(history, axis=1), history)
-        speed = (np.log(self._speed(history)) - self.log_speed_mean) / self.log_speed_std
-        channel = np.broadcast_to(speed[:, None, None], (*steps.shape[:2], 1))
+        angle, speed = self._frame(history)
+        steps = rotate(np.diff(history, axis=1), -angle) / speed[:, None, None]
+        level = (np.log(speed) - self.log_speed_mean) / self.log_speed_std
+        channel = np.broadcast_to(level[:, None, None], (*steps.shape[:2], 1))
         return np.concatenate([steps, channel], axis=-1)
 
     def targets(self, history: FloatArray, future: FloatArray) -> FloatArray:
         return self._scaled(future - history[:, -1:], history)
 
     def positions(self, history: FloatArray, outputs: FloatArray) -> FloatArray:
-        relative = rotate(outputs * self._speed(history)[:, None, None], track_angle(history))
+        angle, speed = self._frame(history)
+        relative = rotate(outputs * speed[:, None, None], angle)
         result: FloatArray = history[:, -1:] + relative
         return result
 
@@ -279,9 +303,8 @@ class CtrResidual:
         return self.speed._scaled(future - self._ctr(history, future.shape[1]), history)
 
     def positions(self, history: FloatArray, outputs: FloatArray) -> FloatArray:
-        correction = rotate(
-            outputs * self.speed._speed(history)[:, None, None], track_angle(history)
-        )
+        angle, speed = self.speed._frame(history)
+        correction = rotate(outputs * speed[:, None, None], angle)
         result: FloatArray = self._ctr(history, outputs.shape[1]) + correction
         return result
 
