@@ -51,8 +51,8 @@ log = logging.getLogger("muas")
     type=click.Choice(list(PRESETS)),
     default="default",
     show_default=True,
-    help="'default': speed-normalised track-frame input, direct output, displacement "
-    "(ADE) loss, small networks (CPU); "
+    help="'default': track-aligned input, direct output, displacement (ADE) loss, "
+    "small networks (CPU); "
     "'paper': absolute Min-Max input, one-step rollout, 2 x 1000 LSTM (GPU).",
 )
 @click.option("--epochs", type=int, default=None, help="Maximum epochs (default: the preset's).")

@@ -67,11 +67,11 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    # Chosen by measurement (see docs/prediction.md): the speed-normalised track
-    # frame, direct multi-step output and the displacement (ADE) loss, small enough
-    # to train in minutes on 2 cores. (Until 2026-12-17: track input and MSE.)
+    # Chosen by measurement (see docs/prediction.md): track-aligned input, direct
+    # multi-step output and the displacement (ADE) loss, small enough to train in
+    # minutes on 2 cores. (Until 2026-12-17 the loss was the MSE.)
     "default": Preset(
-        "speed", "direct", 64, 2, 32, 2, 1e-3, 60, 3, history_noise_m=5.0, loss="displacement"
+        "track", "direct", 64, 2, 32, 2, 1e-3, 60, 3, history_noise_m=5.0, loss="displacement"
     ),
     # The paper's Table 1 / §2.1.3: absolute Min-Max input, one-step rollout,
     # 2 x 1000 LSTM, Adam 1e-4, 100 epochs. Meant for a GPU.
