@@ -1,4 +1,4 @@
-"""Training the networks (paper §2.1.3): MSE, Adam, shuffled batches, best-validation checkpoint."""
+"""Training the networks (paper §2.1.3): MSE or displacement loss, Adam, best checkpoint."""
 
 from __future__ import annotations
 
