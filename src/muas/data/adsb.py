@@ -250,7 +250,9 @@ def import_state_vectors(
         "altitude": settings.altitude,
         # The reports' own median interval: where it is coarser than dt_s, the rows
         # between reports are linear interpolation (muas train says so per source).
-        "report_step_s": summary.median_input_step_s,
+        "report_step_s": (
+            summary.median_input_step_s if math.isfinite(summary.median_input_step_s) else None
+        ),
     }
     table = TrajectoryTable.from_frame(out, origin, metadata, source="imported ADS-B")
     return table, summary
