@@ -43,19 +43,6 @@ from muas.prediction.training import train_network
 from spread_calibration import group_of, scores, split_flights
 
 
-def concat(parts: list[Windows]) -> Windows:
-    """One set of windows from several (same step)."""
-    first = parts[0]
-    return Windows(
-        history=np.concatenate([p.history for p in parts]),
-        future=np.concatenate([p.future for p in parts]),
-        traj_ids=np.concatenate([p.traj_ids for p in parts]),
-        maneuvers=np.concatenate([p.maneuvers for p in parts]),
-        t0=np.concatenate([p.t0 for p in parts]),
-        step_s=first.step_s,
-    )
-
-
 class Blend:
     """Exploratory stacking: CTR + w(t)·(network − CTR), w per step fitted on validation
     by least squares (w = 0: CTR, w = 1: the network)."""
@@ -152,7 +139,7 @@ def main() -> None:
             wanted = (part, "test") if part == "train" else (part,)
             chosen = [i for i in extra_ids if extra_part[i] in wanted]
             more = make_windows(extra, 10, 20, 1.0, stride=stride[part], ids=chosen)
-            windows[part] = concat([windows[part], more])
+            windows[part] = Windows.concatenate([windows[part], more])
     train, val, test = windows["train"], windows["val"], windows["test"]
     group = np.array([group_of(str(i)) for i in test.traj_ids])
     print(

@@ -169,6 +169,18 @@ class Windows:
     def __len__(self) -> int:
         return int(self.history.shape[0])
 
+    @classmethod
+    def concatenate(cls, parts: Sequence[Windows]) -> Windows:
+        """One set of windows from several at the same step (the first part's)."""
+        return cls(
+            history=np.concatenate([w.history for w in parts]),
+            future=np.concatenate([w.future for w in parts]),
+            traj_ids=np.concatenate([w.traj_ids for w in parts]),
+            maneuvers=np.concatenate([w.maneuvers for w in parts]),
+            t0=np.concatenate([w.t0 for w in parts]),
+            step_s=parts[0].step_s,
+        )
+
     def select(self, mask: NDArray[np.bool_]) -> Windows:
         return Windows(
             self.history[mask],
@@ -242,14 +254,7 @@ def make_windows(
             )
             for k in range(phases)
         ]
-        return Windows(
-            history=np.concatenate([w.history for w in parts]),
-            future=np.concatenate([w.future for w in parts]),
-            traj_ids=np.concatenate([w.traj_ids for w in parts]),
-            maneuvers=np.concatenate([w.maneuvers for w in parts]),
-            t0=np.concatenate([w.t0 for w in parts]),
-            step_s=step_s,
-        )
+        return Windows.concatenate(parts)
     table = at_step(table, step_s)
     span = history + horizon
     pieces: dict[str, list[Any]] = {k: [] for k in ("history", "future", "ids", "maneuvers", "t0")}
