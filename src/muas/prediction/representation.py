@@ -235,7 +235,7 @@ class SpeedNormalised:
         return cls(float(np.mean(log_speed)), max(float(np.std(log_speed)), 1e-3))
 
     @staticmethod
-    def _frame(history: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def frame(history: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Track angle (n,) and floored ground speed (n,) of each history, from one fit."""
         velocity = ground_velocity(history)
         angle: FloatArray = np.arctan2(velocity[:, 1], velocity[:, 0])
@@ -246,25 +246,26 @@ class SpeedNormalised:
 
     @classmethod
     def _speed(cls, history: FloatArray) -> FloatArray:
-        return cls._frame(history)[1]
+        return cls.frame(history)[1]
 
-    def _scaled(self, vectors: FloatArray, history: FloatArray) -> FloatArray:
-        angle, speed = self._frame(history)
+    def scaled(self, vectors: FloatArray, history: FloatArray) -> FloatArray:
+        """Vectors (n, k, 3) in each history's track frame, in units of its speed."""
+        angle, speed = self.frame(history)
         scaled: FloatArray = rotate(vectors, -angle) / speed[:, None, None]
         return scaled
 
     def inputs(self, history: FloatArray) -> FloatArray:
-        angle, speed = self._frame(history)
+        angle, speed = self.frame(history)
         steps = rotate(np.diff(history, axis=1), -angle) / speed[:, None, None]
         level = (np.log(speed) - self.log_speed_mean) / self.log_speed_std
         channel = np.broadcast_to(level[:, None, None], (*steps.shape[:2], 1))
         return np.concatenate([steps, channel], axis=-1)
 
     def targets(self, history: FloatArray, future: FloatArray) -> FloatArray:
-        return self._scaled(future - history[:, -1:], history)
+        return self.scaled(future - history[:, -1:], history)
 
     def positions(self, history: FloatArray, outputs: FloatArray) -> FloatArray:
-        angle, speed = self._frame(history)
+        angle, speed = self.frame(history)
         relative = rotate(outputs * speed[:, None, None], angle)
         result: FloatArray = history[:, -1:] + relative
         return result
@@ -300,10 +301,10 @@ class CtrResidual:
         return self.speed.inputs(history)
 
     def targets(self, history: FloatArray, future: FloatArray) -> FloatArray:
-        return self.speed._scaled(future - self._ctr(history, future.shape[1]), history)
+        return self.speed.scaled(future - self._ctr(history, future.shape[1]), history)
 
     def positions(self, history: FloatArray, outputs: FloatArray) -> FloatArray:
-        angle, speed = self.speed._frame(history)
+        angle, speed = self.speed.frame(history)
         correction = rotate(outputs * speed[:, None, None], angle)
         result: FloatArray = self._ctr(history, outputs.shape[1]) + correction
         return result
