@@ -214,13 +214,6 @@ MIN_SPEED_M_PER_STEP = 0.5
 """Floor of the speed a ``speed`` window is divided by (hover, a stopped target)."""
 
 
-def ground_speed(history: FloatArray) -> FloatArray:
-    """Least-squares ground speed (n,) of histories (n, L, 3), metres per step."""
-    velocity = ground_velocity(history)
-    speed: FloatArray = np.hypot(velocity[:, 0], velocity[:, 1])
-    return speed
-
-
 @dataclass(frozen=True)
 class SpeedNormalised:
     """Track-frame displacements in units of the window's own speed, and the speed."""
