@@ -201,3 +201,51 @@ def test_cone_pairs_given_the_same_draw_row_share_their_draws(rule: str) -> None
     assert abs(separate[1].mean() - separate[0].mean()) < 4 * np.sqrt(0.25 / 4000) * 1.5
     np.testing.assert_array_equal(flags([0, 1]), separate)  # same seed, same flags
     assert not np.array_equal(flags([0, 1], seed=4), separate)
+
+
+# Flags of the scalar kernel that drew and checked one trial at a time (before the
+# trials ran in SIMD blocks), seed 11, 1000 trials: (conflicting trials, the first 8).
+SCALAR_KERNEL_FLAGS = {
+    ("any-pair", "crossing"): (910, [0, 1, 2, 4, 5, 6, 7, 8]),
+    ("any-pair", "parallel 100 m"): (16, [52, 198, 372, 376, 464, 496, 526, 644]),
+    ("time-aligned", "crossing"): (892, [0, 1, 2, 3, 4, 5, 6, 7]),
+    ("time-aligned", "parallel 100 m"): (10, [10, 205, 340, 349, 374, 434, 475, 590]),
+}
+
+
+def _single_pair_flags(rule: str, case: str, trials: int, seed: int = 11) -> np.ndarray:
+    settings = TdcSettings(rule=rule, trials=trials)  # type: ignore[arg-type]
+    a = build_cones(OWN[None], RMSE[None], 0, settings)
+    b = build_cones(CASES[case][None], RMSE[None], 0, settings)
+    possible, _ = _candidates(a, b, settings)
+    flags: np.ndarray = cone_conflicts(
+        *_arrays(a),
+        *_arrays(b),
+        np.zeros(1, dtype=np.int64),
+        np.arange(settings.levels, dtype=np.int64)[None].copy(),
+        possible,
+        float(settings.separation_m**2),
+        rule == "time-aligned",
+        trials,
+        seed,
+    )
+    return flags[0]
+
+
+@pytest.mark.parametrize(("rule", "case"), list(SCALAR_KERNEL_FLAGS))
+def test_the_blocked_kernel_flags_the_same_trials_as_the_scalar_one(rule: str, case: str) -> None:
+    count, first = SCALAR_KERNEL_FLAGS[(rule, case)]
+    flags = _single_pair_flags(rule, case, 1000)
+    assert int(flags.sum()) == count
+    assert np.flatnonzero(flags)[:8].tolist() == first
+
+
+@pytest.mark.parametrize("rule", RULES)
+def test_a_trial_flags_the_same_whatever_the_number_of_trials(rule: str) -> None:
+    # Each trial draws from its own stream: a shorter run is the start of a longer
+    # one, across the kernel's block boundaries (64 trials).
+    longest = _single_pair_flags(rule, "crossing", 1000)
+    for trials in (1, 63, 64, 65, 130):
+        np.testing.assert_array_equal(
+            _single_pair_flags(rule, "crossing", trials), longest[:trials]
+        )

@@ -17,8 +17,12 @@ aircraft pair share one trial's draws (the same draw at the same future
 time) by giving them one row, and draws them once instead of once per
 window. A disc point comes from rejection sampling in the square (two 32-bit
 uniforms from one 64-bit draw, accepted with probability π/4): neither a
-cosine nor a square root. Compiles on first use (cached on disk), not at
-import.
+cosine nor a square root. Trials run in blocks of 64: a block's draws are
+made trial by trial (the same streams, so the same numbers as one trial at a
+time), then each candidate level pair is checked for the whole block in one
+loop the compiler turns into SIMD instructions (1000 trials × 400 level pairs:
+≈ 1.2 ns a check here, against ≈ 4.6 ns one trial at a time). Compiles on
+first use (cached on disk), not at import.
 """
 
 from __future__ import annotations
@@ -46,11 +50,17 @@ def _rotl(x: np.uint64, k: int) -> np.uint64:  # pragma: no cover - compiled
     return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
 
 
+BLOCK = 64
+"""Trials per block: the block's points (levels × 3 × BLOCK per aircraft) stay in the
+first-level cache, and the inner loops over its trials are SIMD-vectorised."""
+
+
 @numba.njit(cache=True, nogil=True)
 def _fill_discs(
-    state: NDArray[np.uint64], need: NDArray[np.bool_], out: NDArray[np.float64]
+    state: NDArray[np.uint64], need: NDArray[np.bool_], out: NDArray[np.float64], slot: int
 ) -> None:  # pragma: no cover - compiled
-    """Unit-disc points (M, 2 aircraft, 2) where ``need`` (M, 2), from one stream.
+    """Unit-disc points where ``need`` (M, 2 aircraft), from one stream, into
+    ``out[:, :, :, slot]`` ((M, 2 aircraft, 2, BLOCK)).
 
     xoroshiro128++ (Blackman & Vigna) on ``state`` (2,), advanced in place;
     rejection in the square [-1, 1)².
@@ -69,8 +79,8 @@ def _fill_discs(
                 x = float(np.int64(word >> np.uint64(32))) * _TO_UNIT - 1.0
                 y = float(np.int64(word & np.uint64(0xFFFFFFFF))) * _TO_UNIT - 1.0
                 if x * x + y * y < 1.0:
-                    out[c, side, 0] = x
-                    out[c, side, 1] = y
+                    out[c, side, 0, slot] = x
+                    out[c, side, 1, slot] = y
                     break
     state[0], state[1] = s0, s1
 
@@ -105,6 +115,11 @@ def cone_conflicts(
     segment of relative motion from level i-1 (the vertices for i = 0) to
     level i, checked at its closest point. ``seed``: a non-negative integer;
     the same seed gives the same flags.
+
+    Trials run in blocks of :data:`BLOCK`: per block the draws of each trial
+    (its own stream, in the order of a trial at a time), then per cone pair
+    its points for every trial of the block and each candidate checked for the
+    whole block at once, so the flags do not depend on the block size.
     """
     n_batch, n_levels = level_column.shape
     out = np.zeros((n_batch, trials), dtype=np.bool_)
@@ -122,6 +137,17 @@ def cone_conflicts(
             for k in range(3):
                 centre_a[b, i, k] = vertex_a[b, k] + length_a[b] * fraction * axis_a[b, k]
                 centre_b[b, i, k] = vertex_b[b, k] + length_b[b] * fraction * axis_b[b, k]
+    # Each pair's candidate level pairs as index lists (the any-pair rule's inner loop).
+    pair_i = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
+    pair_j = np.empty((n_batch, n_levels * n_levels), dtype=np.int64)
+    for b in range(n_batch):
+        n = 0
+        for i in range(n_levels):
+            for j in range(n_levels):
+                if candidates[b, i, j]:
+                    pair_i[b, n] = i
+                    pair_j[b, n] = j
+                    n += 1
     # The pairs of each row (a counting sort), and the draws the row needs.
     row_start = np.zeros(n_rows + 1, dtype=np.int64)
     for b in range(n_batch):
@@ -134,9 +160,11 @@ def cone_conflicts(
         members[fill[draw_row[b]]] = b
         fill[draw_row[b]] += 1
     need = np.zeros((n_columns, 2), dtype=np.bool_)
-    discs = np.zeros((n_columns, 2, 2))
-    points_a = np.zeros((n_levels, 3))
-    points_b = np.zeros((n_levels, 3))
+    discs = np.zeros((n_columns, 2, 2, BLOCK))
+    points_a = np.zeros((n_levels, 3, BLOCK))
+    points_b = np.zeros((n_levels, 3, BLOCK))
+    hit = np.zeros(BLOCK, dtype=np.bool_)
+    nearest = np.zeros(BLOCK)
     state = np.zeros(2, dtype=np.uint64)
     root = _mix(np.uint64(seed))
     for r in range(n_rows):
@@ -151,18 +179,21 @@ def cone_conflicts(
                 need[level_column[b, i], 0] |= needed_a[b, i]
                 need[level_column[b, i], 1] |= needed_b[b, i]
         row_key = _mix(root + np.uint64(r + 1) * _GOLDEN)
-        for t in range(trials):
-            trial_key = row_key + np.uint64(t + 1) * _GOLDEN * _GOLDEN
-            state[0] = _mix(trial_key)
-            state[1] = _mix(trial_key + _GOLDEN) | np.uint64(1)  # never the all-zero state
-            _fill_discs(state, need, discs)
+        for first in range(0, trials, BLOCK):
+            size = min(BLOCK, trials - first)
+            for s in range(size):
+                trial_key = row_key + np.uint64(first + s + 1) * _GOLDEN * _GOLDEN
+                state[0] = _mix(trial_key)
+                state[1] = _mix(trial_key + _GOLDEN) | np.uint64(1)  # never the all-zero state
+                _fill_discs(state, need, discs, s)
             for slot in range(row_start[r], row_start[r + 1]):
                 b = members[slot]
                 if counts[b] == 0:
                     continue
                 if aligned:
-                    out[b, t] = _aligned_trial(
+                    _aligned_block(
                         b,
+                        size,
                         vertex_a,
                         vertex_b,
                         radius_a,
@@ -176,15 +207,47 @@ def cone_conflicts(
                         needed_a,
                         candidates,
                         limit_sq,
+                        points_a,
+                        hit,
                     )
                 else:
                     _place(
-                        b, 0, centre_a, radius_a, basis_a, level_column, discs, needed_a, points_a
+                        b,
+                        0,
+                        size,
+                        centre_a,
+                        radius_a,
+                        basis_a,
+                        level_column,
+                        discs,
+                        needed_a,
+                        points_a,
                     )
                     _place(
-                        b, 1, centre_b, radius_b, basis_b, level_column, discs, needed_b, points_b
+                        b,
+                        1,
+                        size,
+                        centre_b,
+                        radius_b,
+                        basis_b,
+                        level_column,
+                        discs,
+                        needed_b,
+                        points_b,
                     )
-                    out[b, t] = _pairs_conflict(points_a, points_b, candidates[b], limit_sq)
+                    _pairs_block(
+                        points_a,
+                        points_b,
+                        pair_i[b],
+                        pair_j[b],
+                        counts[b],
+                        size,
+                        limit_sq,
+                        nearest,
+                        hit,
+                    )
+                for s in range(size):
+                    out[b, first + s] = hit[s]
     return out
 
 
@@ -192,6 +255,7 @@ def cone_conflicts(
 def _place(
     b: int,
     side: int,
+    size: int,
     centre: NDArray[np.float64],
     radius: NDArray[np.float64],
     basis: NDArray[np.float64],
@@ -200,39 +264,58 @@ def _place(
     needed: NDArray[np.bool_],
     out: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
-    """Cone b's point at each needed level: its disc draw scaled into the level's disc."""
+    """Cone b's point at each needed level for the block's trials, (N, 3, BLOCK):
+    its disc draw scaled into the level's disc."""
     for i in range(centre.shape[1]):
         if not needed[b, i]:
             continue
         c = level_column[b, i]
-        u = radius[b, i] * discs[c, side, 0]
-        v = radius[b, i] * discs[c, side, 1]
+        r = radius[b, i]
         for k in range(3):
-            out[i, k] = centre[b, i, k] + u * basis[b, 0, k] + v * basis[b, 1, k]
+            origin, e1, e2 = centre[b, i, k], basis[b, 0, k], basis[b, 1, k]
+            row = out[i, k]
+            dx, dy = discs[c, side, 0], discs[c, side, 1]
+            for s in range(size):
+                row[s] = origin + (r * dx[s]) * e1 + (r * dy[s]) * e2
 
 
 @numba.njit(cache=True, nogil=True)
-def _pairs_conflict(
+def _pairs_block(
     points_a: NDArray[np.float64],
     points_b: NDArray[np.float64],
-    candidates: NDArray[np.bool_],
+    pair_i: NDArray[np.int64],
+    pair_j: NDArray[np.int64],
+    count: int,
+    size: int,
     limit_sq: float,
-) -> bool:  # pragma: no cover - compiled
-    n_levels = points_a.shape[0]
-    for i in range(n_levels):
-        for j in range(n_levels):
-            if candidates[i, j]:
-                dx = points_a[i, 0] - points_b[j, 0]
-                dy = points_a[i, 1] - points_b[j, 1]
-                dz = points_a[i, 2] - points_b[j, 2]
-                if dx * dx + dy * dy + dz * dz < limit_sq:
-                    return True
-    return False
+    nearest: NDArray[np.float64],
+    hit: NDArray[np.bool_],
+) -> None:  # pragma: no cover - compiled
+    """Any-pair rule: ``hit[s]`` when some candidate level pair of trial s is closer than D_s.
+
+    ``nearest`` (BLOCK,) is work space: the smallest squared distance so far, a
+    min-reduction the compiler vectorises (a flag per candidate would not)."""
+    nearest[:size] = np.inf
+    for n in range(count):
+        ax, ay, az = points_a[pair_i[n], 0], points_a[pair_i[n], 1], points_a[pair_i[n], 2]
+        bx, by, bz = points_b[pair_j[n], 0], points_b[pair_j[n], 1], points_b[pair_j[n], 2]
+        for s in range(size):
+            dx = ax[s] - bx[s]
+            dy = ay[s] - by[s]
+            dz = az[s] - bz[s]
+            d = dx * dx + dy * dy + dz * dz
+            nearest[s] = d if d < nearest[s] else nearest[s]
+        # Every trial of the block already conflicts: the rest cannot change a flag.
+        if n % 16 == 15 and nearest[:size].max() < limit_sq:
+            break
+    for s in range(size):
+        hit[s] = nearest[s] < limit_sq
 
 
 @numba.njit(cache=True, nogil=True)
-def _aligned_trial(
+def _aligned_block(
     b: int,
+    size: int,
     vertex_a: NDArray[np.float64],
     vertex_b: NDArray[np.float64],
     radius_a: NDArray[np.float64],
@@ -246,39 +329,47 @@ def _aligned_trial(
     needed: NDArray[np.bool_],
     candidates: NDArray[np.bool_],
     limit_sq: float,
-) -> bool:  # pragma: no cover - compiled
-    # Level by level, stopping at the first segment closer than D_s; scalars only
-    # (small temporary arrays would be heap allocations in the loop). A segment's
-    # start level is always placed: _needed_levels marks it needed.
-    px = vertex_a[b, 0] - vertex_b[b, 0]
-    py = vertex_a[b, 1] - vertex_b[b, 1]
-    pz = vertex_a[b, 2] - vertex_b[b, 2]
+    work: NDArray[np.float64],
+    hit: NDArray[np.bool_],
+) -> None:  # pragma: no cover - compiled
+    """Time-aligned rule for the block's trials: level by level, the segment of relative
+    motion from the previous placed level to this one, at its closest point.
+    ``work`` (≥ 2, 3, BLOCK) holds the previous and the current relative position."""
+    # A segment's start level is always placed: _needed_levels marks it needed.
+    hit[:size] = False
+    previous, current = work[0], work[1]
+    for k in range(3):
+        previous[k, :size] = vertex_a[b, k] - vertex_b[b, k]
     for i in range(centre_a.shape[1]):
         if not needed[b, i]:
             continue
         c = level_column[b, i]
-        ua, va = radius_a[b, i] * discs[c, 0, 0], radius_a[b, i] * discs[c, 0, 1]
-        ub, vb = radius_b[b, i] * discs[c, 1, 0], radius_b[b, i] * discs[c, 1, 1]
-        cx = (centre_a[b, i, 0] + ua * basis_a[b, 0, 0] + va * basis_a[b, 1, 0]) - (
-            centre_b[b, i, 0] + ub * basis_b[b, 0, 0] + vb * basis_b[b, 1, 0]
-        )
-        cy = (centre_a[b, i, 1] + ua * basis_a[b, 0, 1] + va * basis_a[b, 1, 1]) - (
-            centre_b[b, i, 1] + ub * basis_b[b, 0, 1] + vb * basis_b[b, 1, 1]
-        )
-        cz = (centre_a[b, i, 2] + ua * basis_a[b, 0, 2] + va * basis_a[b, 1, 2]) - (
-            centre_b[b, i, 2] + ub * basis_b[b, 0, 2] + vb * basis_b[b, 1, 2]
-        )
+        ra, rb = radius_a[b, i], radius_b[b, i]
+        for k in range(3):
+            oa, a1, a2 = centre_a[b, i, k], basis_a[b, 0, k], basis_a[b, 1, k]
+            ob, b1, b2 = centre_b[b, i, k], basis_b[b, 0, k], basis_b[b, 1, k]
+            xa, ya = discs[c, 0, 0], discs[c, 0, 1]
+            xb, yb = discs[c, 1, 0], discs[c, 1, 1]
+            row = current[k]
+            for s in range(size):
+                row[s] = (oa + (ra * xa[s]) * a1 + (ra * ya[s]) * a2) - (
+                    ob + (rb * xb[s]) * b1 + (rb * yb[s]) * b2
+                )
         if candidates[b, i, i]:
-            sx, sy, sz = cx - px, cy - py, cz - pz
-            length_sq = sx * sx + sy * sy + sz * sz
-            along = 0.0
-            if length_sq > 0.0:
-                along = min(max(-(px * sx + py * sy + pz * sz) / length_sq, 0.0), 1.0)
-            qx, qy, qz = px + along * sx, py + along * sy, pz + along * sz
-            if qx * qx + qy * qy + qz * qz < limit_sq:
-                return True
-        px, py, pz = cx, cy, cz
-    return False
+            px, py, pz = previous[0], previous[1], previous[2]
+            cx, cy, cz = current[0], current[1], current[2]
+            for s in range(size):
+                sx, sy, sz = cx[s] - px[s], cy[s] - py[s], cz[s] - pz[s]
+                length_sq = sx * sx + sy * sy + sz * sz
+                # No division by zero (numba would raise): a point segment has along = 0.
+                positive = length_sq > 0.0
+                along = -(px[s] * sx + py[s] * sy + pz[s] * sz) / (length_sq if positive else 1.0)
+                along = min(max(along, 0.0), 1.0) if positive else 0.0
+                qx, qy, qz = px[s] + along * sx, py[s] + along * sy, pz[s] + along * sz
+                hit[s] |= qx * qx + qy * qy + qz * qz < limit_sq
+            if hit[:size].all():
+                return
+        previous, current = current, previous
 
 
 @numba.njit(cache=True, nogil=True)
