@@ -40,7 +40,14 @@ from typing import Protocol
 import numpy as np
 
 from muas.control.kinematics import KinematicIntruder
-from muas.prediction.ekf import MEASUREMENT, STATE_SIZE, ca_transition, kf_predict, kf_update
+from muas.prediction.ekf import (
+    MEASUREMENT,
+    STATE_SIZE,
+    ca_transition,
+    kf_gain,
+    kf_predict,
+    kf_update,
+)
 from muas.types import FloatArray
 
 CHI2_GATE_3DOF = 21.108
@@ -63,6 +70,29 @@ def jerk_noise(dt_s: float, jerk_sigma: float) -> FloatArray:
     result: FloatArray = np.kron(np.outer(g, g), np.eye(3)).astype(np.float64)
     result.flags.writeable = False
     return result
+
+
+@lru_cache(maxsize=4096)
+def _fused_covariance(
+    covariance: bytes, dt_s: float, jerk_sigma: float, noise: bytes
+) -> tuple[FloatArray, FloatArray]:
+    """One predict + update of the covariance alone: (gain K (9, 3), updated P (9, 9)), read-only.
+
+    ``covariance`` and ``noise`` are the bytes of P (9, 9) and R (3, 3). Without a gate the
+    covariance sequence does not depend on the measurements, only on the start and the
+    schedule, so every track started alike runs through the same sequence: this cache (of
+    a pure function, keyed by the exact bytes) computes each step once per process
+    instead of once per track and run — the same arithmetic, so bitwise the same numbers.
+    """
+    p = np.frombuffer(covariance, dtype=np.float64).reshape(STATE_SIZE, STATE_SIZE)
+    r = np.frombuffer(noise, dtype=np.float64).reshape(3, 3)
+    no_state = np.zeros((1, STATE_SIZE))
+    _, predicted = kf_predict(no_state, p, ca_transition(dt_s), jerk_noise(dt_s, jerk_sigma))
+    gain = kf_gain(predicted, MEASUREMENT, r)
+    _, updated = kf_update(no_state, predicted, np.zeros((1, 3)), MEASUREMENT, r)
+    gain.flags.writeable = False
+    updated.flags.writeable = False
+    return gain, updated
 
 
 @dataclass
@@ -255,8 +285,15 @@ class KalmanTracker:
             self._extrapolate(age_s)
             return self.position_velocity
         if age_s == 0.0 and self.gate is None:
-            x, p = kf_predict(self.state[None], self.covariance, self._f, self._q)
-            x, p = kf_update(x, p, z[None], MEASUREMENT, self._r)
+            # kf_predict then kf_update, the covariance half from the shared cache.
+            gain, p = _fused_covariance(
+                np.ascontiguousarray(self.covariance).tobytes(),
+                self.dt_s,
+                self.jerk_sigma,
+                self._r.tobytes(),
+            )
+            x = self.state[None] @ self._f.T
+            x = x + (z[None] - x @ MEASUREMENT.T) @ gain.T
             self.state, self.covariance = x[0], p
             self._fused, self._since_fused_s = (self.state, self.covariance), 0.0
             self.counts.fused += 1
