@@ -55,34 +55,68 @@ BLOCK = 64
 first-level cache, and the inner loops over its trials are SIMD-vectorised."""
 
 
+_EXPONENT_52 = np.uint64(0x4330000000000000)
+"""The bits of the double 2^52: OR-ed with an integer below 2^32 they give 2^52 + it exactly."""
+_TWO_52 = 2.0**52
+
+
+@numba.njit(cache=True, nogil=True)
+def _step(s0: np.uint64, s1: np.uint64) -> tuple[np.uint64, np.uint64, np.uint64]:
+    # xoroshiro128++ (Blackman & Vigna): (output word, next state).
+    word = _rotl(s0 + s1, 17) + s0
+    s1 ^= s0
+    return word, _rotl(s0, 49) ^ s1 ^ (s1 << np.uint64(21)), _rotl(s1, 28)
+
+
 @numba.njit(cache=True, nogil=True)
 def _fill_discs(
-    state: NDArray[np.uint64], need: NDArray[np.bool_], out: NDArray[np.float64], slot: int
+    s0: NDArray[np.uint64],
+    s1: NDArray[np.uint64],
+    need: NDArray[np.bool_],
+    out: NDArray[np.float64],
+    size: int,
+    accepted: NDArray[np.bool_],
+    retry: NDArray[np.int64],
 ) -> None:  # pragma: no cover - compiled
-    """Unit-disc points where ``need`` (M, 2 aircraft), from one stream, into
-    ``out[:, :, :, slot]`` ((M, 2 aircraft, 2, BLOCK)).
+    """Unit-disc points where ``need`` (M, 2 aircraft) for ``size`` trials at once, into
+    ``out`` (M, 2 aircraft, 2, BLOCK); trial s draws from its own stream (``s0[s]``,
+    ``s1[s]``, advanced in place) in the same order as alone: rejection in the square
+    [-1, 1)².
 
-    xoroshiro128++ (Blackman & Vigna) on ``state`` (2,), advanced in place;
-    rejection in the square [-1, 1)².
+    Each disc's first try runs for every trial in one loop (vectorised: the 32-bit halves
+    become doubles through their bits, exactly as a conversion would); the trials whose
+    point fell outside the disc (21 %) retry one by one. ``accepted`` (BLOCK,) and
+    ``retry`` (BLOCK,) are work space.
     """
-    s0, s1 = state[0], state[1]
     for c in range(need.shape[0]):
         for side in range(2):
             if not need[c, side]:
                 continue
-            while True:
-                word = _rotl(s0 + s1, 17) + s0
-                s1 ^= s0
-                s0 = _rotl(s0, 49) ^ s1 ^ (s1 << np.uint64(21))
-                s1 = _rotl(s1, 28)
-                # Through int64 (exact below 2^32): uint64 -> float is the slower conversion.
-                x = float(np.int64(word >> np.uint64(32))) * _TO_UNIT - 1.0
-                y = float(np.int64(word & np.uint64(0xFFFFFFFF))) * _TO_UNIT - 1.0
-                if x * x + y * y < 1.0:
-                    out[c, side, 0, slot] = x
-                    out[c, side, 1, slot] = y
-                    break
-    state[0], state[1] = s0, s1
+            xs, ys = out[c, side, 0], out[c, side, 1]
+            for s in range(size):
+                word, s0[s], s1[s] = _step(s0[s], s1[s])
+                high = np.uint64((word >> np.uint64(32)) | _EXPONENT_52)
+                low = np.uint64((word & np.uint64(0xFFFFFFFF)) | _EXPONENT_52)
+                x = (high.view(np.float64) - _TWO_52) * _TO_UNIT - 1.0
+                y = (low.view(np.float64) - _TWO_52) * _TO_UNIT - 1.0
+                xs[s], ys[s] = x, y
+                accepted[s] = x * x + y * y < 1.0
+            n_retry = 0
+            for s in range(size):  # the rejected trials, listed without a branch
+                retry[n_retry] = s
+                n_retry += not accepted[s]
+            for m in range(n_retry):
+                s = retry[m]
+                a, b = s0[s], s1[s]
+                while True:
+                    word, a, b = _step(a, b)
+                    # Through int64 (exact below 2^32): uint64 -> float is the slower one.
+                    x = float(np.int64(word >> np.uint64(32))) * _TO_UNIT - 1.0
+                    y = float(np.int64(word & np.uint64(0xFFFFFFFF))) * _TO_UNIT - 1.0
+                    if x * x + y * y < 1.0:
+                        xs[s], ys[s] = x, y
+                        break
+                s0[s], s1[s] = a, b
 
 
 @numba.njit(cache=True, nogil=True)
@@ -165,7 +199,10 @@ def cone_conflicts(
     points_b = np.zeros((n_levels, 3, BLOCK))
     hit = np.zeros(BLOCK, dtype=np.bool_)
     nearest = np.zeros(BLOCK)
-    state = np.zeros(2, dtype=np.uint64)
+    stream_0 = np.zeros(BLOCK, dtype=np.uint64)
+    stream_1 = np.zeros(BLOCK, dtype=np.uint64)
+    accepted = np.zeros(BLOCK, dtype=np.bool_)
+    retry = np.zeros(BLOCK, dtype=np.int64)
     root = _mix(np.uint64(seed))
     for r in range(n_rows):
         if row_start[r] == row_start[r + 1]:
@@ -183,9 +220,9 @@ def cone_conflicts(
             size = min(BLOCK, trials - first)
             for s in range(size):
                 trial_key = row_key + np.uint64(first + s + 1) * _GOLDEN * _GOLDEN
-                state[0] = _mix(trial_key)
-                state[1] = _mix(trial_key + _GOLDEN) | np.uint64(1)  # never the all-zero state
-                _fill_discs(state, need, discs, s)
+                stream_0[s] = _mix(trial_key)
+                stream_1[s] = _mix(trial_key + _GOLDEN) | np.uint64(1)  # never all-zero
+            _fill_discs(stream_0, stream_1, need, discs, size, accepted, retry)
             for slot in range(row_start[r], row_start[r + 1]):
                 b = members[slot]
                 if counts[b] == 0:
