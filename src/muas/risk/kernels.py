@@ -97,10 +97,10 @@ def _fill_discs(
                 word, s0[s], s1[s] = _step(s0[s], s1[s])
                 high = np.uint64((word >> np.uint64(32)) | _EXPONENT_52)
                 low = np.uint64((word & np.uint64(0xFFFFFFFF)) | _EXPONENT_52)
-                x = (high.view(np.float64) - _TWO_52) * _TO_UNIT - 1.0
-                y = (low.view(np.float64) - _TWO_52) * _TO_UNIT - 1.0
-                xs[s], ys[s] = x, y
-                accepted[s] = x * x + y * y < 1.0
+                first_x = (high.view(np.float64) - _TWO_52) * _TO_UNIT - 1.0
+                first_y = (low.view(np.float64) - _TWO_52) * _TO_UNIT - 1.0
+                xs[s], ys[s] = first_x, first_y
+                accepted[s] = first_x * first_x + first_y * first_y < 1.0
             n_retry = 0
             for s in range(size):  # the rejected trials, listed without a branch
                 retry[n_retry] = s
