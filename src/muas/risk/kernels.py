@@ -17,12 +17,12 @@ aircraft pair share one trial's draws (the same draw at the same future
 time) by giving them one row, and draws them once instead of once per
 window. A disc point comes from rejection sampling in the square (two 32-bit
 uniforms from one 64-bit draw, accepted with probability π/4): neither a
-cosine nor a square root. Trials run in blocks of 64: a block's draws are
-made trial by trial (the same streams, so the same numbers as one trial at a
-time), then each candidate level pair is checked for the whole block in one
-loop the compiler turns into SIMD instructions (1000 trials × 400 level pairs:
-≈ 1.2 ns a check here, against ≈ 4.6 ns one trial at a time). Compiles on
-first use (cached on disk), not at import.
+cosine nor a square root. Trials run in blocks of 64: a block's trials draw
+side by side (each from its own stream, in its own order, so the numbers are
+those of one trial at a time), then each candidate level pair is checked for
+the whole block in one loop the compiler turns into SIMD instructions (1000
+trials × 400 level pairs: ≈ 1.2 ns a check here, against ≈ 4.6 ns one trial
+at a time). Compiles on first use (cached on disk), not at import.
 """
 
 from __future__ import annotations
