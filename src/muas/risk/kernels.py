@@ -1,7 +1,8 @@
 """Compiled inner loop of the TDC estimate (numba).
 
 Per trial it places one point per level in each cone and checks the
-candidate level pairs, stopping at the first pair closer than D_s. Nothing
+candidate level pairs for one closer than D_s (a block of trials stops
+early once every trial of it has one). Nothing
 of size trials × N² is ever materialised, which is what makes the any-pair
 rule affordable.
 
