@@ -1,7 +1,8 @@
 """Fly none and risk-mpc with loop settings changed (the Python API, no CLI flag).
 
     python benchmarks/campaign_variant.py OUT SUITE N SPREAD SEPARATION [JOBS]
-        [--min-margin M] [--plan-separation M] [--threshold P] [--joint-steps K]
+        [--min-margin M] [--plan-separation M] [--replan-shortfall M] [--threshold P]
+        [--joint-steps K]
         [--sensor white|adsb] [--near-term S] [--immediate P|none]
         [--methods none,risk-mpc] [--seed 0] [--noise 2]
 
@@ -12,7 +13,8 @@ SUITE is ``encounter-model``, ``nuisance`` or ``default`` (the JSBSim intruders 
 monitor's D_s = 40 m) or risk-mpc's D_s in metres
 (``SimulationSettings.risk_mpc_separation_m``). The options change risk-mpc's
 plan margin floor (``RiskMpcSettings.min_margin_m``), the separation its plan
-keeps (``plan_separation_m``), its alert filter's on-threshold (the
+keeps (``plan_separation_m``), its fresh plans from the nominal path when a plan
+falls short (``replan_shortfall_m``), its alert filter's on-threshold (the
 off-threshold is half of it) and the TDC's joint steps k (every method's: the
 look-ahead of P_total); ``--sensor`` is ``muas campaign --sensor``. Writes the
 same folder as ``muas campaign`` (daa.md, runs.parquet, ...). With ``none`` and
@@ -45,6 +47,7 @@ def main() -> None:
     parser.add_argument("jobs", type=int, nargs="?", default=2)
     parser.add_argument("--min-margin", type=float)
     parser.add_argument("--plan-separation", type=float)
+    parser.add_argument("--replan-shortfall", type=float)
     parser.add_argument("--threshold", type=float)
     parser.add_argument("--joint-steps", type=int)
     parser.add_argument("--sensor", default="white")
@@ -65,6 +68,8 @@ def main() -> None:
         risk = replace(risk, min_margin_m=args.min_margin)
     if args.plan_separation is not None:
         risk = replace(risk, plan_separation_m=args.plan_separation)
+    if args.replan_shortfall is not None:
+        risk = replace(risk, replan_shortfall_m=args.replan_shortfall)
     simulation = replace(simulation, risk_mpc=risk)
     if args.threshold is not None:
         alert = replace(

@@ -295,6 +295,16 @@ class PlanningController(ABC):
         if self.side_memory is not None:
             self.side_memory.reset()
 
+    def memory(self) -> tuple[object, ...]:
+        """What a solve changes in this controller (its plan, the plan's age, the fallback
+        count), for :meth:`restore`: a caller that tries an alternative problem and keeps
+        the earlier result puts the controller back as that result left it."""
+        return (self._plan_states, self._plan_controls, self._plan_age, self._fallbacks)
+
+    def restore(self, memory: tuple[object, ...]) -> None:
+        """Back to a state saved by :meth:`memory`."""
+        self._plan_states, self._plan_controls, self._plan_age, self._fallbacks = memory  # type: ignore[assignment]
+
     def guess(self, state: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The previous plan shifted by one step (last control repeated), else hold velocity."""
         n = self._model.horizon

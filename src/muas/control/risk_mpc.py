@@ -84,6 +84,14 @@ class RiskMpcSettings:
     """Separation the strategic plan keeps from the forecast path, m (before the margin;
     at least d_min). 160 m is past the NMAC volume's 500 ft (152.4 m): the plan aims to
     stay out of an NMAC, the tactical layer still keeps d_min against the tracker."""
+    replan_shortfall_m: float | None = None
+    """Fresh plans when a plan falls short: when a later plan (linearised about the previous
+    one) falls short of the separation it needs (d_min + the margin) by more than this, m,
+    the plan is also made from the nominal path on the kept side and on the other side; the
+    one that falls short least on the kept side is followed, and the side changes (once per
+    conflict) when the other side's falls short by at least this much less. The manned
+    aircraft keeps the right of way: the give-way side is left only when it cannot be kept.
+    None: every plan is linearised about the previous one and the side never changes."""
     tactical_vo: bool = True
     """The tactical layer is VO-MPC (True) or plain MPC (False)."""
     vo_side: VoSideSettings = field(default_factory=VoSideSettings)
@@ -100,6 +108,10 @@ class RiskMpcSettings:
             )
         if not self.keep_side_m >= 0:
             raise MuasInputError(f"risk-mpc keep_side_m must be >= 0, got {self.keep_side_m}")
+        if self.replan_shortfall_m is not None and not self.replan_shortfall_m > 0:
+            raise MuasInputError(
+                f"risk-mpc replan_shortfall_m must be > 0 or None, got {self.replan_shortfall_m}"
+            )
         if not self.max_margin_m >= 0:
             raise MuasInputError(f"risk-mpc max_margin_m must be >= 0, got {self.max_margin_m}")
         if not 0 <= self.min_margin_m <= self.max_margin_m:
@@ -164,6 +176,16 @@ def plan_side(
         return kept
     intruder_velocity = (intruder[k + 1] - intruder[k - 1]) / (2 * step_s)
     return give_way_side(reference[k, 3:], intruder_velocity, settings.head_on_deg)
+
+
+def _shortfall(result: ControlResult, intruder: FloatArray, need: FloatArray) -> float:
+    """How far a strategic plan falls short of the separation it needs, m (≤ 0: it keeps
+    it): the largest need − distance to the forecast over the plan's steps 1..H; a plan
+    that fell back (escape, shifted) counts as short by the whole need."""
+    if result.status != "optimal":
+        return float(need.max())
+    distance = np.linalg.norm(result.plan_states[1:, :3] - intruder[1:], axis=1)
+    return float(np.max(need - distance))
 
 
 def make_planning_controller(
@@ -237,6 +259,10 @@ class RiskMpcController:
         """Strategic plans made since the last reset."""
         self.plan_fallbacks = 0
         """Strategic plans that fell back (shifted or escape)."""
+        self.side_changes = 0
+        """Times the plan's side changed (``RiskMpcSettings.replan_shortfall_m``)."""
+        self.fresh_plans = 0
+        """Plans followed that were made from the nominal path (``replan_shortfall_m``)."""
 
     def _planner(self, step_s: float, horizon: int) -> PlanningController:
         key = (step_s, horizon)
@@ -272,25 +298,56 @@ class RiskMpcController:
             guess = reference[1:, :3]
         else:
             guess = _interpolate(self._plan_times, self._plan, self._plan_age_s + offsets)[1:, :3]
+        first = self._side is None
         if self._side is None:
-            # The side is chosen once per conflict, at its first plan (hysteresis by design).
+            # The side is chosen at the first plan of a conflict and kept (hysteresis):
+            # changed at most once, by ``replan_shortfall_m``.
             self._side = plan_side(reference, intruder, step, self.risk)
-        # Normals: from the intruder to the guess, biased to the chosen side by the
-        # separation needed, so that near the closest approach they point to that side.
         need = self.settings.d_min_m + margin
-        direction = guess - intruder[1:] + self._side * need[:, None]
-        normals = direction / np.maximum(np.linalg.norm(direction, axis=1), 1e-9)[:, None]
-        result = planner.solve(
-            ControlProblem(
-                problem.state,
-                reference,
-                intruder,
-                problem.velocity_covariance,
-                False,
-                separation_margin_m=margin,
-                separation_normals=normals,
+
+        def plan(side: FloatArray, around: FloatArray) -> ControlResult:
+            # Normals: from the intruder to the guess, biased to the side by the separation
+            # needed, so that near the closest approach they point to that side.
+            direction = around - intruder[1:] + side * need[:, None]
+            normals = direction / np.maximum(np.linalg.norm(direction, axis=1), 1e-9)[:, None]
+            return planner.solve(
+                ControlProblem(
+                    problem.state,
+                    reference,
+                    intruder,
+                    problem.velocity_covariance,
+                    False,
+                    separation_margin_m=margin,
+                    separation_normals=normals,
+                )
             )
-        )
+
+        result = plan(self._side, guess)
+        limit = self.risk.replan_shortfall_m
+        if limit is not None and not first:
+            shortfall = _shortfall(result, intruder, need)
+            if shortfall > limit:
+                # The kept plan cannot keep the separation: plans from the nominal path
+                # (a fresh linearisation) on both sides, against it.
+                kept = planner.memory()
+                again = plan(self._side, reference[1:, :3])
+                after_again = planner.memory()
+                other = plan(-self._side, reference[1:, :3])
+                after_other = planner.memory()
+                self.plans += 2
+                self.plan_fallbacks += int(other.fallback) + int(again.fallback)
+                fresh = _shortfall(again, intruder, need)
+                if fresh < shortfall:
+                    result, shortfall, kept = again, fresh, after_again
+                    self.fresh_plans += 1
+                if self.side_changes == 0 and _shortfall(other, intruder, need) <= (
+                    shortfall - limit
+                ):
+                    # Once per conflict: a side that flips back and forth is no side.
+                    self._side = -self._side
+                    self.side_changes += 1
+                    result, kept = other, after_other
+                planner.restore(kept)  # the planner as the chosen plan left it
         self.plans += 1
         self.plan_fallbacks += int(result.fallback)
         if result.status == "escape":

@@ -135,6 +135,8 @@ class CampaignSettings:
             monitor.pop("repeat_motion_m")
         if data["simulation"]["risk_mpc"].get("min_margin_m") == 0.0:
             data["simulation"]["risk_mpc"].pop("min_margin_m")
+        if data["simulation"]["risk_mpc"].get("replan_shortfall_m", 0) is None:
+            data["simulation"]["risk_mpc"].pop("replan_shortfall_m")
         if data["simulation"].get("prior_spread") == "averaged":
             data["simulation"].pop("prior_spread")
         if data["simulation"].get("risk_mpc_separation_m", 0) is None:
