@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from muas.control import DEFAULT, ControlProblem, IntruderForecast, make_controller
+from muas.control.qp_clarabel import ClarabelController
 from muas.control.risk_mpc import RiskMpcController, RiskMpcSettings, give_way_side, plan_side
 from muas.errors import MuasInputError
 from muas.prediction.priors import physical_predictor
@@ -139,6 +140,30 @@ def test_settings_are_checked() -> None:
         RiskMpcSettings(plan_delta=0.7)
     with pytest.raises(MuasInputError, match="head_on_deg"):
         RiskMpcSettings(head_on_deg=95.0)
+    with pytest.raises(MuasInputError, match="replan_shortfall_m must be > 0 or None, got 0"):
+        RiskMpcSettings(replan_shortfall_m=0.0)
+
+
+def test_a_controller_restored_from_its_memory_solves_as_before() -> None:
+    # memory / restore: an alternative problem tried in between leaves no trace (with
+    # the strategic planner's solver, an interior-point one that keeps no warm start).
+    model = DEFAULT
+    state = np.array([0.0, 0.0, 300.0, 20.0, 0.0, 0.0])
+    reference = _reference(state[:3], state[3:], model.dt_s, model.horizon)
+    intruder = np.array([300.0, 0.0, 300.0]) + np.arange(model.horizon + 1)[:, None] * [-5.0, 0, 0]
+    problem = ControlProblem(state, reference, intruder, np.eye(3) * 0.01, True)
+    shifted = intruder + np.array([0.0, 30.0, 0.0])
+    other = ControlProblem(state, reference, shifted, np.eye(3) * 0.01, True)
+    plain, tried = (ClarabelController(model, vo=False) for _ in range(2))
+    for controller in (plain, tried):
+        controller.solve(problem)
+    saved = tried.memory()
+    tried.solve(other)
+    tried.restore(saved)
+    np.testing.assert_array_equal(
+        tried.solve(problem).plan_states, plain.solve(problem).plan_states
+    )
+    assert not np.allclose(tried.solve(other).plan_states, plain.solve(problem).plan_states)
 
 
 def _planned_miss(settings: RiskMpcSettings) -> float:

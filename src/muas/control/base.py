@@ -298,7 +298,8 @@ class PlanningController(ABC):
     def memory(self) -> tuple[object, ...]:
         """What a solve changes in this controller (its plan, the plan's age, the fallback
         count), for :meth:`restore`: a caller that tries an alternative problem and keeps
-        the earlier result puts the controller back as that result left it."""
+        the earlier result puts the controller back as that result left it. A solver's
+        own warm start (OSQP's duals) is not part of it."""
         return (self._plan_states, self._plan_controls, self._plan_age, self._fallbacks)
 
     def restore(self, memory: tuple[object, ...]) -> None:
