@@ -29,7 +29,7 @@ from muas.control.linearise import (
     constraint_rows,
     intruder_velocities,
 )
-from muas.control.model import UavModel, saturate_control, step_state
+from muas.control.model import UavModel, saturate_control, saturate_velocity, step_state
 from muas.control.scenarios import FlownEncounter, KinematicIntruder, fly, standard_encounter
 from muas.errors import MuasInputError
 from muas.safety.tracking import KalmanTracker
@@ -403,3 +403,22 @@ def test_without_a_memory_the_rows_are_the_papers() -> None:
 def test_bad_vo_side_settings(kwargs: dict[str, float], message: str) -> None:
     with pytest.raises(MuasInputError, match=message):
         VoSideSettings(**kwargs)  # type: ignore[arg-type]
+
+
+def test_one_vector_saturates_exactly_as_a_batch() -> None:
+    # The (3,) fast path of the plant's saturation gives the batch path's numbers, bit for
+    # bit: inside, outside and on the limits, zero, tiny and NaN.
+    rng = np.random.default_rng(0)
+    vectors = np.concatenate(
+        [
+            rng.normal(0.0, 10.0, (2000, 3)),
+            rng.normal(0.0, 1.0, (200, 3)),
+            [[0.0, 0.0, 0.0], [1e-13, 0.0, 0.0], [30.0, 40.0, 0.0], [np.nan, 1.0, 1.0]],
+        ]
+    )
+    for saturate in (saturate_control, saturate_velocity):
+        batch = saturate(vectors, DEFAULT)
+        single = np.stack([saturate(v, DEFAULT) for v in vectors])
+        np.testing.assert_array_equal(single, batch)
+        assert np.isnan(single[-1, 0])
+        assert np.any(batch != vectors)  # some were projected

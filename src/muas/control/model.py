@@ -150,8 +150,17 @@ def transition(dt_s: float) -> tuple[FloatArray, FloatArray]:
 
 def saturate_control(accel: FloatArray, model: UavModel) -> FloatArray:
     """Project accelerations (..., 3) onto the airframe's limits."""
-    a = np.array(accel, dtype=float)
     axis = model.max_accel_axis_mps2
+    if np.shape(accel) == (3,):
+        # One vector (every control period): the same operations on floats, without the
+        # array calls' overhead (5 µs each, ten per step); the same numbers.
+        x, y, z = (float(v) for v in accel)
+        x, y = min(max(x, -axis), axis), min(max(y, -axis), axis)
+        norm, limit = float(np.hypot(x, y)), model.max_accel_horizontal_mps2
+        scale = limit / max(norm, 1e-12) if norm > limit else 1.0
+        vertical = model.max_accel_vertical_mps2
+        return np.array([x * scale, y * scale, min(max(z, -vertical), vertical)])
+    a = np.array(accel, dtype=float)
     a[..., :2] = np.clip(a[..., :2], -axis, axis)
     norm = np.hypot(a[..., 0], a[..., 1])
     limit = model.max_accel_horizontal_mps2
@@ -163,6 +172,15 @@ def saturate_control(accel: FloatArray, model: UavModel) -> FloatArray:
 
 def saturate_velocity(velocity: FloatArray, model: UavModel) -> FloatArray:
     """Project velocities (..., 3) onto the speed envelope (what the autopilot holds)."""
+    if np.shape(velocity) == (3,):
+        # One vector (every plant step): floats, the same numbers (see saturate_control).
+        x, y, z = (float(c) for c in velocity)
+        speed = float(np.hypot(x, y))
+        target = min(max(speed, model.min_speed_mps), model.max_speed_mps)
+        scale = target / max(speed, 1e-12) if speed > 1e-9 else 1.0
+        return np.array(
+            [x * scale, y * scale, min(max(z, -model.max_descent_mps), model.max_climb_mps)]
+        )
     v = np.array(velocity, dtype=float)
     speed = np.hypot(v[..., 0], v[..., 1])
     target = np.clip(speed, model.min_speed_mps, model.max_speed_mps)
