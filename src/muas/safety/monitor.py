@@ -413,11 +413,11 @@ class SafetyMonitor:
             elif self._mode == "avoid" and not closing and t - self._last_alert_t >= s.release_s:
                 self._mode = "nominal"
         vo_active = self._mode == "avoid" and (in_range if s.vo_activation == "range" else True)
-        n, dt = self.model.horizon, self.model.dt_s
-        times: FloatArray = t + np.arange(n + 1, dtype=np.float64) * dt
-        reference = self.path.states(times)
         result = None
         if self._mode == "avoid" and self.controller is not None:
+            n, dt = self.model.horizon, self.model.dt_s
+            times: FloatArray = t + np.arange(n + 1, dtype=np.float64) * dt
+            reference = self.path.states(times)
             problem = ControlProblem(
                 own,
                 reference,
@@ -429,7 +429,8 @@ class SafetyMonitor:
             result = self.controller.solve(problem)
             accel = result.accel
         else:
-            accel = self._follow_path(reference[0], own)
+            # Only the reference now (the horizon's are the controller's).
+            accel = self._follow_path(self.path.states(np.array([t]))[0], own)
         return Decision(
             t=t,
             mode=self._mode,
