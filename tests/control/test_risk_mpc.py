@@ -196,3 +196,41 @@ def test_the_margin_floor_widens_a_plan_around_a_narrow_forecast() -> None:
     assert floored >= bare + 35.0
     with pytest.raises(MuasInputError, match="min_margin_m"):
         RiskMpcSettings(min_margin_m=80.0)
+
+
+def _encounter_model_run(index: int, risk: RiskMpcSettings) -> dict[str, float]:
+    """risk-mpc's run of one encounter of the encounter-model suite, as a campaign flies it
+    (σ = 2 m, seed 0, 1000 trials)."""
+    from dataclasses import replace
+
+    from muas.simulation.campaign import CampaignSettings, make_tasks, run_task
+    from muas.simulation.suites import traffic_suite
+    from muas.simulation.wiring import SimulationSettings, with_tdc
+
+    simulation = replace(SimulationSettings(), risk_mpc=risk)
+    settings = CampaignSettings(
+        encounters=index + 1,
+        noise_levels=(2.0,),
+        methods=("risk-mpc",),
+        seed=0,
+        simulation=with_tdc(simulation, trials=1000),
+        suite=traffic_suite("encounter-model", None),
+        risk_ratios=False,
+    )
+    (task,) = [t for t in make_tasks(settings, None) if t.index == index]
+    row = run_task(task)
+    return {key: float(row[key]) for key in ("nmac", "min_separation_h_m", "max_deviation_m")}
+
+
+def test_fresh_plans_recover_a_plan_that_a_turning_intruder_has_made_short() -> None:
+    # Encounter-model encounter 342: unmitigated the intruder passes 165 m off; the plan,
+    # each linearised about the last, follows its forecasts 514 m aside and ends 5 m from
+    # it. Planned afresh from the nominal path once a plan falls 40 m short, the UAV
+    # passes clear, off its path by less.
+    kept = _encounter_model_run(342, RiskMpcSettings())
+    fresh = _encounter_model_run(342, RiskMpcSettings(replan_shortfall_m=40.0))
+    assert kept["nmac"]
+    assert kept["min_separation_h_m"] < 20.0
+    assert not fresh["nmac"]
+    assert fresh["min_separation_h_m"] > 152.4
+    assert fresh["max_deviation_m"] < kept["max_deviation_m"]
