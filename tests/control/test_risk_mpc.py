@@ -227,8 +227,9 @@ def test_fresh_plans_recover_a_plan_that_a_turning_intruder_has_made_short() -> 
     # each linearised about the last, follows its forecasts 514 m aside and ends 5 m from
     # it. Planned afresh from the nominal path once a plan falls 40 m short, the UAV
     # passes clear, off its path by less.
-    kept = _encounter_model_run(342, RiskMpcSettings())
-    fresh = _encounter_model_run(342, RiskMpcSettings(replan_shortfall_m=40.0))
+    kept = _encounter_model_run(342, RiskMpcSettings(replan_shortfall_m=None))
+    fresh = _encounter_model_run(342, RiskMpcSettings())
+    assert RiskMpcSettings().replan_shortfall_m == 40.0
     assert kept["nmac"]
     assert kept["min_separation_h_m"] < 20.0
     assert not fresh["nmac"]
