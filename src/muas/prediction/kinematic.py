@@ -9,6 +9,7 @@ a least-squares fit).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -17,15 +18,21 @@ from muas.prediction.base import Forecast, check_history
 from muas.types import FloatArray
 
 
+@lru_cache(maxsize=64)
 def _line_fit(length: int) -> tuple[FloatArray, FloatArray]:
     """Least-squares line through ``length`` equally spaced samples.
 
     Returns the pseudo-inverse (2, L) mapping samples to (intercept at the
-    last sample, slope per step), and the centred sample times (L,).
+    last sample, slope per step), and the centred sample times (L,); read-only,
+    cached per length (the loop forecasts once a second with the same length,
+    and the SVD was a fifth of a CTR forecast).
     """
     steps = np.arange(length, dtype=float) - (length - 1)  # last sample at 0
     design = np.column_stack([np.ones(length), steps])
-    return np.linalg.pinv(design), steps
+    pinv = np.linalg.pinv(design)
+    pinv.flags.writeable = False
+    steps.flags.writeable = False
+    return pinv, steps
 
 
 def _fit_spread(residuals: FloatArray, steps: FloatArray, future: FloatArray) -> FloatArray:
