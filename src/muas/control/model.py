@@ -156,10 +156,10 @@ def saturate_control(accel: FloatArray, model: UavModel) -> FloatArray:
         # array calls' overhead (5 µs each, ten per step); the same numbers.
         x, y, z = (float(v) for v in accel)
         x, y = min(max(x, -axis), axis), min(max(y, -axis), axis)
-        norm, limit = float(np.hypot(x, y)), model.max_accel_horizontal_mps2
-        scale = limit / max(norm, 1e-12) if norm > limit else 1.0
+        length, limit = float(np.hypot(x, y)), model.max_accel_horizontal_mps2
+        factor = limit / max(length, 1e-12) if length > limit else 1.0
         vertical = model.max_accel_vertical_mps2
-        return np.array([x * scale, y * scale, min(max(z, -vertical), vertical)])
+        return np.array([x * factor, y * factor, min(max(z, -vertical), vertical)])
     a = np.array(accel, dtype=float)
     a[..., :2] = np.clip(a[..., :2], -axis, axis)
     norm = np.hypot(a[..., 0], a[..., 1])
@@ -175,11 +175,11 @@ def saturate_velocity(velocity: FloatArray, model: UavModel) -> FloatArray:
     if np.shape(velocity) == (3,):
         # One vector (every plant step): floats, the same numbers (see saturate_control).
         x, y, z = (float(c) for c in velocity)
-        speed = float(np.hypot(x, y))
-        target = min(max(speed, model.min_speed_mps), model.max_speed_mps)
-        scale = target / max(speed, 1e-12) if speed > 1e-9 else 1.0
+        horizontal = float(np.hypot(x, y))
+        held = min(max(horizontal, model.min_speed_mps), model.max_speed_mps)
+        factor = held / max(horizontal, 1e-12) if horizontal > 1e-9 else 1.0
         return np.array(
-            [x * scale, y * scale, min(max(z, -model.max_descent_mps), model.max_climb_mps)]
+            [x * factor, y * factor, min(max(z, -model.max_descent_mps), model.max_climb_mps)]
         )
     v = np.array(velocity, dtype=float)
     speed = np.hypot(v[..., 0], v[..., 1])
