@@ -338,19 +338,16 @@ class RiskMpcController:
                 kept = planner.memory()
                 again = plan(self._side, reference[1:, :3])
                 after_again = planner.memory()
-                other = plan(-self._side, reference[1:, :3])
-                after_other = planner.memory()
                 fresh = _shortfall(again, intruder, need)
                 if fresh < shortfall:
                     result, shortfall, kept = again, fresh, after_again
                     self.fresh_plans += 1
-                if self.side_changes == 0 and _shortfall(other, intruder, need) <= (
-                    shortfall - limit
-                ):
-                    # Once per conflict: a side that flips back and forth is no side.
-                    self._side = -self._side
-                    self.side_changes += 1
-                    result, kept = other, after_other
+                if self.side_changes == 0:  # once per conflict: a side that flips is no side
+                    other = plan(-self._side, reference[1:, :3])
+                    if _shortfall(other, intruder, need) <= shortfall - limit:
+                        self._side = -self._side
+                        self.side_changes += 1
+                        result, kept = other, planner.memory()
                 planner.restore(kept)  # the planner as the chosen plan left it
         self.plans += 1
         self.plan_fallbacks += int(result.fallback)
