@@ -46,10 +46,12 @@ def test_drawn_scenarios_repeat_and_keep_the_manned_slots_filled() -> None:
     b = generate_scenario(3, 2, 4.0, 300.0, seed=5)
     assert [f.name for f in a.manned] == [f.name for f in b.manned]
     np.testing.assert_array_equal(a.manned[-1].positions, b.manned[-1].positions)
-    # Two slots: exactly two manned aircraft at every step.
+    # Two slots: exactly two manned aircraft at every step, not counting the arrivals'
+    # lead-ins (which overlap the aircraft they replace).
     present = np.zeros(a.steps, dtype=int)
     for flight in a.manned:
-        present[flight.start_step : min(flight.end_step, a.steps)] += 1
+        lead = _lead_steps(flight)
+        present[flight.start_step + lead : min(flight.end_step, a.steps)] += 1
     assert np.all(present == 2)
     starts = np.array([u.waypoints[0] for u in a.uavs])
     gaps = np.linalg.norm(starts[:, None, :2] - starts[None, :, :2], axis=-1)
@@ -57,6 +59,41 @@ def test_drawn_scenarios_repeat_and_keep_the_manned_slots_filled() -> None:
     for uav in a.uavs:  # inside the area, at one height in the sUAS band
         assert np.all((uav.waypoints[:, :2] >= 0) & (uav.waypoints[:, :2] <= 4000.0))
         assert 30.0 < uav.waypoints[0, 2] < 122.0
+    # Arrivals fly 3 km straight and level to the edge first (seen from a UAV's sensor
+    # range, not appearing beside it); the drawn track starts on the edge.
+    arrivals = [f for f in a.manned if f.start_step + _lead_steps(f) > 0]
+    assert arrivals
+    for flight in arrivals:
+        lead = _lead_steps(flight)
+        assert lead > 0
+        edge = flight.positions[lead, :2]
+        assert np.isclose(min(*edge, *(4000.0 - edge)), 0.0, atol=1e-6)
+        travelled = np.linalg.norm(flight.positions[lead] - flight.positions[0])
+        if flight.start_step > 0:  # (a lead-in is cut at the run's start)
+            assert travelled == pytest.approx(3000.0, abs=10.0)
+        np.testing.assert_allclose(flight.positions[:lead, 2], flight.positions[lead, 2])
+
+
+def _lead_steps(flight: MannedFlight, area: float = 4000.0) -> int:
+    """Steps of a flight's lead-in: those before it first reaches the area (its edge)."""
+    xy = flight.positions[:, :2]
+    on = np.flatnonzero(np.all((xy >= -1e-6) & (xy <= area + 1e-6), axis=1))
+    return int(on[0]) if len(on) else len(xy)
+
+
+def test_events_count_after_the_monitors_warm_up() -> None:
+    # A manned aircraft 300 m ahead, head-on: the NMAC comes 4 s in, before any monitor
+    # has the 10 s of history for its first assessment.
+    route = np.array([[500.0, 3000.0, 100.0], [5500.0, 3000.0, 100.0]])
+    flight = _straight_flight("manned-close", [800.0, 3000.0, 100.0], [-50.0, 0.0, 0.0], 301)
+    scenario = AirspaceScenario(6000.0, 30.0, (UavMission(route, 20.0),), (flight,))
+    counted = fly_airspace(scenario, "none", AirspaceSettings(warmup_s=0.0))
+    warm = fly_airspace(scenario, "none")
+    assert sum(p.nmac for p in counted.pairs.values()) == 1
+    assert sum(p.nmac for p in warm.pairs.values()) == 0
+    assert warm.flight_hours == pytest.approx(20.0 / 3600)
+    with pytest.raises(MuasInputError, match="warm-up"):
+        fly_airspace(scenario, "none", AirspaceSettings(warmup_s=30.0))
 
 
 def test_all_routes_at_once_equal_each_route() -> None:
@@ -219,7 +256,8 @@ def test_a_scenario_file_flies_on_the_command_line(
     assert exit_info.value.code == 0
     table = pd.read_csv(out / "airspace.csv")
     assert table["method"].tolist() == ["none", "risk-mpc"]
-    assert table["flight_hours"].tolist() == pytest.approx([2 * 60 / 3600] * 2)
+    # Two UAVs for 60 s, less the monitors' 10 s warm-up.
+    assert table["flight_hours"].tolist() == pytest.approx([2 * 50 / 3600] * 2)
     pairs = pd.read_parquet(out / "pairs.parquet")
     assert set(pairs["method"]) <= {"none", "risk-mpc"}
     assert (out / "trajectories-risk-mpc.parquet").exists()
@@ -369,4 +407,4 @@ def test_real_adsb_traffic_is_replayed_as_the_manned_aircraft(
     centre = (every[:, :2].min(axis=0) + every[:, :2].max(axis=0)) / 2
     np.testing.assert_allclose(centre, [3000.0, 3000.0], atol=50.0)
     result = fly_airspace(scenario, "none")
-    assert result.flight_hours == pytest.approx(3 * 90 / 3600)
+    assert result.flight_hours == pytest.approx(3 * (90 - 10) / 3600)  # less the warm-up

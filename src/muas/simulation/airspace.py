@@ -87,9 +87,15 @@ class AirspaceSettings:
     sides) or ``right-hand`` (only the UAV that has the other on its right, or both
     head-on, gives way)."""
     tdc: TdcSettings = field(
-        default_factory=lambda: TdcSettings(rule="time-aligned", joint="event", trials=1000)
+        default_factory=lambda: TdcSettings(
+            rule="time-aligned", joint="event", trials=1000, separation_m=160.0
+        )
     )
-    """The risk estimate (``risk-mpc``'s: time-aligned rule, one event over k windows)."""
+    """The risk estimate (``risk-mpc``'s: time-aligned rule, one event over k windows),
+    alerting on D_s = 160 m, the separation the plan keeps: in shared airspace the event
+    that counts is the NMAC (500 ft = 152.4 m horizontally), and an alert on the paper's
+    40 m let aircraft forecast to pass 50–150 m off fly by without a plan
+    (docs/airspace.md)."""
     alert: AlertFilterSettings = field(
         default_factory=lambda: AlertFilterSettings(immediate_threshold=0.5)
     )
@@ -116,6 +122,10 @@ class AirspaceSettings:
     tracking_gain: float = 0.25
     """k_p of the route-following law (the monitor's), 1/s²."""
     collision_distance_m: float = 10.0
+    warmup_s: float = 10.0
+    """Events and flight hours count from this time on, s: the monitors' warm-up, the
+    predictor's 10 s of history before its first assessment (an aircraft that meets a UAV
+    before any monitor can have assessed it says nothing about a method)."""
 
     def __post_init__(self) -> None:
         if self.uav_rule not in UAV_RULES:
@@ -130,6 +140,8 @@ class AirspaceSettings:
             raise MuasInputError(
                 f"screen trials must be in [0, {self.tdc.trials}], got {self.screen_trials}"
             )
+        if not (self.warmup_s >= 0 and math.isfinite(self.warmup_s)):
+            raise MuasInputError(f"the warm-up must be >= 0 s, got {self.warmup_s}")
         if isinstance(self.max_intruders, bool) or self.max_intruders < 1:
             raise MuasInputError(f"max intruders must be >= 1, got {self.max_intruders}")
 
@@ -213,7 +225,8 @@ class AirspaceResult:
 
     @property
     def flight_hours(self) -> float:
-        return len(self.scenario.uavs) * self.scenario.duration_s / 3600.0
+        counted = max(self.scenario.duration_s - self.settings.warmup_s, 0.0)
+        return len(self.scenario.uavs) * counted / 3600.0
 
     def summary(self) -> dict[str, Any]:
         """One row of the method table (counts, per flight hour, costs)."""
@@ -306,6 +319,11 @@ class AirspaceRun:
         self.scenario = scenario
         self.method = check_method(method)
         self.settings = settings or AirspaceSettings()
+        if self.settings.warmup_s >= scenario.duration_s:
+            raise MuasInputError(
+                f"the warm-up ({self.settings.warmup_s:g} s) must be shorter than the "
+                f"scenario ({scenario.duration_s:g} s)"
+            )
         self.model = model
         s = self.settings
         self.predictor = physical_predictor("ctr")
@@ -357,7 +375,8 @@ class AirspaceRun:
             # Every aircraft: UAVs are ids 0..N−1, manned flight j is id N + j.
             ids = np.concatenate([np.arange(n), n + active])
             positions = np.vstack([state[:, :3], manned_p])
-            self._events(ids, positions, n, events)
+            if t >= s.warmup_s:
+                self._events(ids, positions, n, events)
             # Sensors: own navigation and each UAV's surveillance, independent noise.
             own = own_tracks.step(
                 [(k, k) for k in range(n)],

@@ -45,11 +45,20 @@ class TrafficSpec:
     manned_table: str | None = None
     """A trajectory table whose aircraft are replayed as the manned traffic (instead of
     ``n_manned`` encounter-model aircraft; :func:`replay_manned`)."""
+    entry_lead_m: float = 3000.0
+    """How far outside the area's edge an arriving manned aircraft starts, m
+    (:func:`generate_scenario`)."""
 
     def draw(self, seed: int) -> AirspaceScenario:
         if self.manned_table is None:
             return generate_scenario(
-                self.n_uavs, self.n_manned, self.area_km, self.duration_s, seed, self.model
+                self.n_uavs,
+                self.n_manned,
+                self.area_km,
+                self.duration_s,
+                seed,
+                self.model,
+                entry_lead_m=self.entry_lead_m,
             )
         drawn = generate_scenario(self.n_uavs, 0, self.area_km, self.duration_s, seed)
         flights = replay_manned(

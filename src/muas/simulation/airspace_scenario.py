@@ -20,7 +20,10 @@ Drawn traffic (:func:`generate_scenario`):
   inside the area at a uniform position and heading; when an aircraft leaves the
   area (by ``exit_margin_m``) its slot draws a new one on the area's edge, headed
   inwards, so that ``n_manned`` aircraft are in the area at all times (flights
-  arrive as the area's boundary traffic would).
+  arrive as the area's boundary traffic would). An arrival flies a straight, level
+  lead-in of ``entry_lead_m`` to the edge at its track's first velocity before it
+  (overlapping the previous aircraft of its slot): it is seen by a UAV near the edge
+  from its sensor's range, not appearing beside it.
 """
 
 from __future__ import annotations
@@ -169,6 +172,22 @@ def _edge_start(rng: np.random.Generator, area_m: float) -> tuple[tuple[float, f
     return point, heading
 
 
+def _lead_in(
+    start: FloatArray, velocity: FloatArray, step: int, length_m: float, dt_s: float
+) -> tuple[int, FloatArray, FloatArray]:
+    """The straight, level lead-in (L, 3) positions and velocities before a track that
+    starts at ``start`` with ``velocity`` at ``step``, and the step it begins at
+    (``length_m`` of flight, cut at step 0; none for the aircraft there at the start)."""
+    level = np.array([velocity[0], velocity[1], 0.0])
+    speed = float(np.hypot(level[0], level[1]))
+    if step == 0 or length_m <= 0 or speed < 1e-6:
+        return step, np.zeros((0, 3)), np.zeros((0, 3))
+    begin = max(step - round(length_m / speed / dt_s), 0)
+    before = (step - np.arange(begin, step))[:, None] * dt_s  # (L, 1) s ahead of the start
+    positions: FloatArray = start[None, :] - before * level[None, :]
+    return begin, positions, np.tile(level, (step - begin, 1))
+
+
 def draw_manned(
     rng: np.random.Generator,
     model: str,
@@ -178,10 +197,11 @@ def draw_manned(
     dt_s: float,
     starts: list[FloatArray],
     exit_margin_m: float = 500.0,
+    entry_lead_m: float = 3000.0,
 ) -> list[MannedFlight]:
     """The manned flights of ``n_manned`` slots over ``steps`` (module docstring); the
     aircraft in the area at the start are placed 500 m or more from ``starts`` (m) and
-    from each other."""
+    from each other; later arrivals fly an ``entry_lead_m`` lead-in to the edge."""
     encounter_model = load_encounter_model(model)
     pool_s = min(steps * dt_s, POOL_DURATION_S)
     pool: list[tuple[FloatArray, FloatArray]] = []
@@ -230,7 +250,15 @@ def draw_manned(
             end = int(np.argmax(out)) if out.any() else len(positions)
             end = max(min(end, steps - step), 1)
             name = f"manned-{slot:02d}-{len(flights):04d}"
-            flights.append(MannedFlight(name, step, positions[:end], velocities[:end]))
+            begin, lead_p, lead_v = _lead_in(positions[0], velocities[0], step, entry_lead_m, dt_s)
+            flights.append(
+                MannedFlight(
+                    name,
+                    begin,
+                    np.concatenate([lead_p, positions[:end]]),
+                    np.concatenate([lead_v, velocities[:end]]),
+                )
+            )
             step += end
     return flights
 
@@ -246,6 +274,7 @@ def generate_scenario(
     dt_s: float = 0.1,
     min_start_spacing_m: float = 500.0,
     exit_margin_m: float = 500.0,
+    entry_lead_m: float = 3000.0,
 ) -> AirspaceScenario:
     """Draw an airspace (see the module docstring); the same arguments, the same scenario."""
     for name, value in (("--uavs", n_uavs), ("--manned", n_manned)):
@@ -257,6 +286,8 @@ def generate_scenario(
         raise MuasInputError(f"--area must be > 0 km, got {area_km}")
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise MuasInputError(f"--duration must be > 0 s, got {duration_s}")
+    if not (entry_lead_m >= 0 and math.isfinite(entry_lead_m)):
+        raise MuasInputError(f"the entry lead-in must be >= 0 m, got {entry_lead_m}")
     area = area_km * 1000.0
     rng = np.random.default_rng([seed, 17])
     uavs: list[UavMission] = []
@@ -277,7 +308,15 @@ def generate_scenario(
         route = _random_route(rng, start, area, speed * duration_s + 2000.0)
         uavs.append(UavMission(route, speed))
     flights = draw_manned(
-        rng, model, n_manned, area, round(duration_s / dt_s), dt_s, starts, exit_margin_m
+        rng,
+        model,
+        n_manned,
+        area,
+        round(duration_s / dt_s),
+        dt_s,
+        starts,
+        exit_margin_m,
+        entry_lead_m,
     )
     scenario = AirspaceScenario(area, duration_s, tuple(uavs), tuple(flights), dt_s, seed)
     scenario.check()
