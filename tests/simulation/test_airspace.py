@@ -176,6 +176,15 @@ def test_the_same_seed_gives_the_same_run() -> None:
     assert a == b
 
 
+def test_plans_solved_side_by_side_are_the_same_plans() -> None:
+    scenario = generate_scenario(12, 6, 3.0, 25.0, seed=4)
+    one = fly_airspace(scenario, "risk-mpc")
+    two = fly_airspace(scenario, "risk-mpc", AirspaceSettings(plan_threads=2))
+    assert one.plans > 20  # several UAVs plan at the same assessments
+    np.testing.assert_array_equal(one.uav_positions, two.uav_positions)
+    assert (one.alerts, one.plans, one.plan_failures) == (two.alerts, two.plans, two.plan_failures)
+
+
 def _crossing_uavs() -> AirspaceScenario:
     """Two UAVs crossing at right angles, meeting at (3000, 3000) at t ≈ 100 s."""
     east = np.array([[1000.0, 3000.0, 100.0], [5500.0, 3000.0, 100.0]])

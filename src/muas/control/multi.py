@@ -116,6 +116,19 @@ class MultiPlanner:
         self._solver_settings = clarabel.DefaultSettings()
         self._solver_settings.verbose = False
         self._solver_settings.max_iter = 100
+        self._cost: dict[int, sp.csc_matrix] = {}
+
+    def _cost_matrix(self, n_int: int) -> sp.csc_matrix:
+        """The upper triangle of P (CSC) for ``n_int`` intruders, built once per count
+        (read-only: the solver copies it)."""
+        cached = self._cost.get(n_int)
+        if cached is None:
+            n_u, n_s = 3 * self.model.horizon, n_int * self.model.horizon
+            p_mat = np.zeros((n_u + n_s, n_u + n_s))
+            p_mat[:n_u, :n_u] = self._p_uu
+            p_mat[n_u:, n_u:] = np.eye(n_s) * (2 * self.settings.slack_quadratic)
+            cached = self._cost[n_int] = sp.triu(sp.csc_matrix(p_mat), format="csc")
+        return cached
 
     def plan(
         self,
@@ -140,10 +153,8 @@ class MultiPlanner:
         p_free = (x0[:3] + self._steps[:, None] * x0[3:]).reshape(-1)  # (3H,)
         v_free = np.tile(x0[3:], h)
         n_u, n_s = 3 * h, n_int * h
-        # Cost ½ zᵀ P z + qᵀ z over z = [u (3H), s (M·H)].
-        p_mat = np.zeros((n_u + n_s, n_u + n_s))
-        p_mat[:n_u, :n_u] = self._p_uu
-        p_mat[n_u:, n_u:] = np.eye(n_s) * (2 * st.slack_quadratic)
+        # Cost ½ zᵀ P z + qᵀ z over z = [u (3H), s (M·H)]; P depends only on M.
+        p_upper = self._cost_matrix(n_int)
         q_u = self._wp * self._gp3.T @ (p_free - ref[:, :3].reshape(-1)) + self._gv3.T @ (
             self._wv * (v_free - ref[:, 3:].reshape(-1))
         )
@@ -170,7 +181,6 @@ class MultiPlanner:
         finite = np.isfinite(b)
         a_csc = sp.csc_matrix(a_mat[finite])
         b = b[finite]
-        p_upper = sp.triu(sp.csc_matrix(p_mat), format="csc")
         cones = [clarabel.NonnegativeConeT(len(b))]
         try:
             solver = clarabel.DefaultSolver(p_upper, q, a_csc, b, cones, self._solver_settings)

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -122,6 +123,10 @@ class AirspaceSettings:
     tracking_gain: float = 0.25
     """k_p of the route-following law (the monitor's), 1/s²."""
     collision_distance_m: float = 10.0
+    plan_threads: int = 1
+    """Threads that solve the UAVs' plans of one assessment side by side (``risk-mpc``;
+    the same plans whatever the number). 1 in campaigns, whose workers already fill the
+    cores."""
     warmup_s: float = 10.0
     """Events and flight hours count from this time on, s: the monitors' warm-up, the
     predictor's 10 s of history before its first assessment (an aircraft that meets a UAV
@@ -142,6 +147,8 @@ class AirspaceSettings:
             )
         if not (self.warmup_s >= 0 and math.isfinite(self.warmup_s)):
             raise MuasInputError(f"the warm-up must be >= 0 s, got {self.warmup_s}")
+        if isinstance(self.plan_threads, bool) or self.plan_threads < 1:
+            raise MuasInputError(f"plan threads must be >= 1, got {self.plan_threads}")
         if isinstance(self.max_intruders, bool) or self.max_intruders < 1:
             raise MuasInputError(f"max intruders must be >= 1, got {self.max_intruders}")
 
@@ -285,20 +292,23 @@ class _Routes:
             self.count[i] = len(w)
         self.speed = np.array([u.speed_mps for u in scenario.uavs])
 
-    def states(self, t: float | FloatArray) -> FloatArray:
-        """(N, 6) at one time, or (N, K, 6) at times (K,)."""
+    def states(self, t: float | FloatArray, uav: int | None = None) -> FloatArray:
+        """(N, 6) at one time, or (N, K, 6) at times (K,); one UAV's (6,) or (K, 6)."""
         times = np.atleast_1d(np.asarray(t, dtype=float))
-        leg = (self.arrival[:, None, :] <= times[None, :, None]).sum(axis=-1) - 1  # (N, K)
-        leg = np.clip(leg, 0, self.count[:, None] - 2)
-        rows = np.arange(len(self.points))[:, None]
+        rows = np.arange(len(self.points))[:, None] if uav is None else np.array([[uav]])
+        arrival = self.arrival[rows[:, 0]]
+        leg = (arrival[:, None, :] <= times[None, :, None]).sum(axis=-1) - 1  # (N, K)
+        leg = np.clip(leg, 0, self.count[rows] - 2)
         start = self.points[rows, leg]
         end = self.points[rows, leg + 1]
         direction = end - start
         length = np.maximum(np.linalg.norm(direction, axis=-1, keepdims=True), 1e-9)
-        velocity = direction / length * self.speed[:, None, None]
+        velocity = direction / length * self.speed[rows][..., None]
         position = start + velocity * (times[None, :] - self.arrival[rows, leg])[..., None]
         result: FloatArray = np.concatenate([position, velocity], axis=-1)
-        return result[:, 0] if np.ndim(t) == 0 else result
+        if uav is not None:
+            result = result[0]
+        return result[..., 0, :] if np.ndim(t) == 0 else result
 
 
 def _uav_name(i: int) -> str:
@@ -340,9 +350,21 @@ class AirspaceRun:
         self.orca = OrcaResolver(model, s.resolver) if method == "orca" else None
         self._z = float(norm.ppf(1.0 - s.risk_mpc.plan_delta))
         self._inside: set[tuple[str, str]] = set()
+        self._pool: ThreadPoolExecutor | None = None
 
     # -- the run ----------------------------------------------------------------------
     def run(self) -> AirspaceResult:
+        threads = self.settings.plan_threads
+        if self.planner is None or threads <= 1:
+            return self._run()
+        with ThreadPoolExecutor(threads) as pool:
+            self._pool = pool
+            try:
+                return self._run()
+            finally:
+                self._pool = None
+
+    def _run(self) -> AirspaceResult:
         started = time.perf_counter()
         sc, s, model = self.scenario, self.settings, self.model
         n, steps, dt = len(sc.uavs), sc.steps, sc.dt_s
@@ -595,9 +617,28 @@ class AirspaceRun:
                 quiet = t - last_alert[uav] >= s.release_s
                 if uav not in alerted and quiet and uav not in closing:
                     plans.pop(uav, None)
+            by_uav: dict[int, list[tuple[int, int]]] = {}
+            for k, r in candidates:
+                by_uav.setdefault(keys[k][0], []).append((k, r))
+            problems = []
             for uav in sorted(alerted | set(plans)):
-                mine = [(k, r) for k, r in candidates if keys[k][0] == uav]
-                self._plan(t, uav, own, keys, mine, path, rmse, run)
+                problem = self._problem(t, uav, own, keys, by_uav.get(uav, []), path, rmse, run)
+                if problem is not None:
+                    problems.append((uav, problem))
+            # The UAVs' plans are independent: solved side by side when threads are given
+            # (the solver releases the GIL), the same plans in the same order either way.
+            planner = self.planner
+            assert planner is not None
+            if self._pool is not None and len(problems) > 1:
+                results = list(self._pool.map(lambda a: planner.plan(*a), [a for _, a in problems]))
+            else:
+                results = [planner.plan(*a) for _, a in problems]
+            for (uav, _), result in zip(problems, results, strict=True):
+                counters["plans"] += 1
+                if not result.ok:
+                    counters["failures"] += 1
+                    continue  # keep the previous plan (or the route)
+                plans[uav] = (t, result.states, result.controls)
         elif self.method in ("mvp", "orca"):
             for uav in range(n):
                 rows = np.array([k for k, key in enumerate(keys) if key[0] == uav], dtype=int)
@@ -624,7 +665,7 @@ class AirspaceRun:
         wanted: FloatArray = nominal[3:] + math.sqrt(kp) * 0.5 * (nominal[:3] - own[:3])
         return saturate_velocity(wanted, self.model)
 
-    def _plan(
+    def _problem(
         self,
         t: float,
         uav: int,
@@ -634,15 +675,17 @@ class AirspaceRun:
         path: FloatArray | None,
         rmse: FloatArray | None,
         run: _RunState,
-    ) -> None:
-        """One UAV's plan around every aircraft in ``mine`` that can conflict with it."""
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None:
+        """One UAV's plan problem around every aircraft in ``mine`` that can conflict with
+        it (the arguments of :meth:`MultiPlanner.plan`); None: no plan to make (and none
+        kept when no aircraft is left in it)."""
         s, n = self.settings, len(self.scenario.uavs)
-        plans, counters = run.plans, run.counters
+        plans = run.plans
         if path is None or rmse is None:
-            return
+            return None
         horizon = self.plan_model.horizon
         times: FloatArray = t + np.arange(horizon + 1, dtype=np.float64) * self.plan_model.dt_s
-        reference = self.routes.states(times)[uav]
+        reference = self.routes.states(times, uav)
         chosen: list[tuple[float, FloatArray, FloatArray, FloatArray]] = []
         for k, r in mine:
             other = keys[k][1]
@@ -672,7 +715,7 @@ class AirspaceRun:
         chosen = chosen[: s.max_intruders]
         if not chosen:
             plans.pop(uav, None)
-            return
+            return None
         intruders = np.stack([c[1] for c in chosen])
         sides = np.stack([c[2] for c in chosen])
         separation = np.stack([c[3] for c in chosen])
@@ -685,12 +728,7 @@ class AirspaceRun:
             grid = np.arange(horizon + 1) * self.plan_model.dt_s
             guess = np.column_stack([np.interp(offsets, grid, states[:, d]) for d in range(3)])
         normals = side_normals(guess, intruders[:, 1:], sides, separation)
-        result = self.planner.plan(own[uav, :6], reference, intruders, separation, normals)  # type: ignore[union-attr]
-        counters["plans"] += 1
-        if not result.ok:
-            counters["failures"] += 1
-            return  # keep the previous plan (or the route)
-        plans[uav] = (t, result.states, result.controls)
+        return own[uav, :6], reference, intruders, separation, normals
 
     def _uav_side(
         self, v_own: FloatArray, v_other: FloatArray, s: AirspaceSettings
