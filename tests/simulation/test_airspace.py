@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -94,6 +95,19 @@ def test_events_count_after_the_monitors_warm_up() -> None:
     assert warm.flight_hours == pytest.approx(20.0 / 3600)
     with pytest.raises(MuasInputError, match="warm-up"):
         fly_airspace(scenario, "none", AirspaceSettings(warmup_s=30.0))
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: AirspaceSettings(warmup_s=-1.0), "warm-up must be >= 0"),
+        (lambda: AirspaceSettings(plan_threads=0), "plan threads must be >= 1"),
+        (lambda: generate_scenario(3, 2, 4.0, 60.0, entry_lead_m=-5.0), "lead-in must be >= 0"),
+    ],
+)
+def test_bad_airspace_settings_are_refused(make: Any, message: str) -> None:
+    with pytest.raises(MuasInputError, match=message):
+        make()
 
 
 def test_all_routes_at_once_equal_each_route() -> None:
