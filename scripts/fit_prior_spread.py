@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/fit_prior_spread.py [--tracks 600] [--seed 20261217]
 
-The in-loop ``cv``, ``ctr`` and ``ekf`` without a model directory need a spread for
+The in-loop ``cv``, ``ctr``, ``blend`` and ``ekf`` without a model directory need a spread for
 each forecast (``muas.prediction.priors``). This fits a
 :class:`muas.prediction.spread.SpreadModel` to each predictor's errors on traffic
 sampled from the three shipped MIT Lincoln Laboratory encounter models (models of
@@ -28,7 +28,7 @@ from muas.data import TrajectoryTable
 from muas.data.encounter_model import load_encounter_model, sample_tracks, tracks_frame
 from muas.data.windows import DEFAULT_WINDOW, make_windows
 from muas.prediction.ekf import KalmanPredictor
-from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
 from muas.prediction.spread import fit_spread
 
 MODELS = ("fwse-1200exclude", "fwse-1200only", "rotorcraft")
@@ -56,7 +56,7 @@ def main() -> None:
     sigma = rng.uniform(0.0, NOISE_M, (len(windows), 1, 1))
     history = windows.history + rng.normal(size=windows.history.shape) * sigma
     spreads = {}
-    for predictor in (ConstantVelocity(), ConstantTurnRate(), KalmanPredictor()):
+    for predictor in (ConstantVelocity(), ConstantTurnRate(), BlendedTurn(), KalmanPredictor()):
         predicted = predictor.forecast(history).mean
         spreads[predictor.name] = fit_spread(history, windows.future, predicted).to_dict()
         print(predictor.name, "fitted on", len(windows), "windows")

@@ -15,7 +15,7 @@ from muas.prediction.ekf import (
     kf_predict,
     kf_update,
 )
-from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
 from muas.prediction.pipeline import ModelBundle
 from muas.prediction.priors import physical_predictor
 from muas.prediction.registry import PREDICTORS
@@ -31,7 +31,9 @@ def _turn(n_steps: int = 30, rate: float = 0.05, radius: float = 800.0) -> np.nd
     return np.column_stack([radius * np.sin(rate * t), radius * np.cos(rate * t), 500 + 1.5 * t])
 
 
-@pytest.fixture(params=[*PREDICTORS, "cv:per-window", "ctr:per-window", "ekf:per-window"])
+@pytest.fixture(
+    params=[*PREDICTORS, "cv:per-window", "ctr:per-window", "blend:per-window", "ekf:per-window"]
+)
 def predictor(request: pytest.FixtureRequest, small_bundle: ModelBundle) -> Predictor:
     name, _, spread = request.param.partition(":")
     if spread:  # the in-loop priors with each forecast's own spread
@@ -83,6 +85,41 @@ def test_constant_turn_rate_is_exact_on_a_steady_turn() -> None:
         path = _turn(rate=rate) if rate else _straight()
         forecast = ConstantTurnRate().forecast(path[None, :10])
         np.testing.assert_allclose(forecast.mean[0], path[10:], atol=1e-6)
+
+
+def _weave(n_steps: int = 40, amplitude: float = 0.6, period_s: float = 8.0) -> np.ndarray:
+    """A weave: heading A·sin(2πt/T) at 50 m/s, level."""
+    t = np.arange(n_steps, dtype=float)
+    heading = amplitude * np.sin(2 * np.pi * t / period_s)
+    chords = 50.0 * np.column_stack([np.sin(heading), np.cos(heading)])
+    return np.column_stack([np.cumsum(chords, axis=0), np.full(n_steps, 800.0)])
+
+
+def test_blend_follows_a_steady_turn_and_a_straight_line_exactly() -> None:
+    blend = BlendedTurn()
+    for path in (_turn(), _turn(rate=-0.12), _straight()):
+        forecast = blend.forecast(path[None, :10])
+        np.testing.assert_allclose(forecast.mean[0], path[10:30], atol=1e-6)
+    # On the turn CTR predicted the held-out samples exactly and CV did not: all CTR.
+    assert blend.ctr_weight(_turn()[None, :10])[0] == pytest.approx(1.0)
+
+
+def test_blend_leans_to_cv_on_a_weave_and_beats_both_on_noisy_traffic() -> None:
+    rng = np.random.default_rng(3)
+    weave = _weave()
+    starts = range(0, 10)
+    history = np.stack([weave[k : k + 10] for k in starts]) + rng.normal(0, 2.0, (10, 10, 3))
+    future = np.stack([weave[k + 10 : k + 30] for k in starts])
+    weights = BlendedTurn().ctr_weight(history)
+    assert ((weights >= 0) & (weights <= 1)).all()
+    errors = {
+        p.name: np.linalg.norm(p.forecast(history).mean - future, axis=-1).mean()
+        for p in (ConstantVelocity(), ConstantTurnRate(), BlendedTurn())
+    }
+    assert errors["cv"] < errors["ctr"]  # the weave: CTR carries a reversed turn
+    assert errors["blend"] < 0.6 * errors["ctr"]
+    with pytest.raises(MuasInputError, match="held_out"):
+        BlendedTurn(held_out=0)
 
 
 def test_least_squares_velocity_resists_noise() -> None:

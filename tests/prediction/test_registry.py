@@ -24,9 +24,9 @@ from muas.prediction.registry import (
 
 
 def test_names_in_table_2_order() -> None:
-    assert PREDICTORS == ("cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm")
+    assert PREDICTORS == ("cv", "ctr", "blend", "ekf", "cnn", "lstm", "ekf-lstm")
     assert PHYSICAL + LEARNED == PREDICTORS
-    assert [is_learned(name) for name in PREDICTORS] == [False] * 3 + [True] * 3
+    assert [is_learned(name) for name in PREDICTORS] == [False] * 4 + [True] * 3
     assert set(NETWORKS) < set(LEARNED)
 
 
@@ -54,7 +54,7 @@ def test_unknown_name_lists_the_choices() -> None:
         check_predictor_name("gru", "method 'mpc:gru'")
     message = str(error.value)
     assert "unknown predictor 'gru' in method 'mpc:gru'" in message
-    assert "cv, ctr, ekf, cnn, lstm, ekf-lstm" in message
+    assert "cv, ctr, blend, ekf, cnn, lstm, ekf-lstm" in message
     with pytest.raises(MuasInputError, match="unknown predictor 'gru'"):
         build_predictor("gru")
 

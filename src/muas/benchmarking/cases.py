@@ -20,7 +20,7 @@ from muas.data.windows import Windows
 from muas.prediction.base import Predictor
 from muas.prediction.ekf import KalmanPredictor
 from muas.prediction.fusion import EkfLstmPredictor
-from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import TrainingPlan, train_settings
 from muas.prediction.priors import physical_predictor, prior_spread
@@ -138,6 +138,7 @@ def _predictors(quick: bool) -> dict[str, Predictor]:
     return {
         "cv": ConstantVelocity(),
         "ctr": ConstantTurnRate(),
+        "blend": BlendedTurn(),
         "ekf": KalmanPredictor(),
         "cnn": cnn,
         "lstm": lstm,
@@ -395,12 +396,12 @@ def all_cases() -> list[BenchCase]:
         BenchCase("data.generate", _generate, repeats=5, quick_repeats=1, warmup=1),
         *[
             _forecast_case(model, n)
-            for model in ("cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm")
+            for model in ("cv", "ctr", "blend", "ekf", "cnn", "lstm", "ekf-lstm")
             for n in (1, 100)
         ],
         *[
             _forecast_case(model, n, per_window=True)
-            for model in ("cv", "ctr", "ekf", "lstm")
+            for model in ("cv", "ctr", "blend", "ekf", "lstm")
             for n in (1, 100)
         ],
         BenchCase(

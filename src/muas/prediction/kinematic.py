@@ -14,6 +14,7 @@ from functools import lru_cache
 import numpy as np
 
 from muas.data.windows import DEFAULT_WINDOW
+from muas.errors import MuasInputError
 from muas.prediction.base import Forecast, check_history
 from muas.types import FloatArray
 
@@ -125,3 +126,62 @@ class ConstantTurnRate:
         )
         rmse = _fit_spread(windows - fitted, steps, future)
         return Forecast(mean=mean, rmse=rmse)
+
+
+@dataclass(frozen=True)
+class BlendedTurn:
+    """CV and CTR blended per window by how well each predicted its own recent past.
+
+    Each model is fitted to the history without its last ``held_out`` samples and
+    forecasts them; the full-history forecasts are then averaged with weights
+    inverse to those errors (horizontal mean square): a steady turn, which CTR
+    follows and CV does not, gets CTR; a weave or a turn reversal, where CTR
+    carries a turn that has already reversed, gets CV's average heading; straight
+    flight gets about half of each (they agree there). This is a light form of
+    multiple-model prediction: the models' recent errors choose between them, with
+    no assumption about the noise level. Why: in the closed loop CTR failed on
+    weaving intruders and CV on circling ones, on disjoint encounters
+    (benchmarks/results/2026-12-18-default-1000-risk-mpc-cv.md).
+
+    The model-based spread is the mixture's: the weighted variances plus the
+    models' disagreement. With fewer than ``held_out`` + 4 samples the weights
+    are one half each.
+    """
+
+    history: int = DEFAULT_WINDOW.history
+    horizon: int = DEFAULT_WINDOW.horizon
+    step_s: float = DEFAULT_WINDOW.step_s
+    name: str = "blend"
+    held_out: int = 4
+    """Last history samples each model forecasts from the ones before them."""
+
+    def __post_init__(self) -> None:
+        if self.held_out < 1:
+            raise MuasInputError(f"{self.name}: held_out must be at least 1, got {self.held_out}")
+
+    def ctr_weight(self, windows: FloatArray) -> FloatArray:
+        """Weight (n,) of the CTR forecast for each history window (n, L, 3), in [0, 1]."""
+        n, length = windows.shape[:2]
+        fit = length - self.held_out
+        if fit < 4:  # CTR needs three chords to fit a turn and test it
+            return np.full(n, 0.5)
+        early, truth = windows[:, :fit], windows[:, fit:, :2]
+        errors = []
+        for model in (ConstantVelocity, ConstantTurnRate):
+            predicted = model(fit, self.held_out, self.step_s).forecast(early).mean[..., :2]
+            errors.append(np.mean(np.sum((predicted - truth) ** 2, axis=-1), axis=1))
+        cv_error, ctr_error = errors
+        total = cv_error + ctr_error
+        # Equal (e.g. exact) fits: no evidence either way.
+        weight: FloatArray = np.where(total > 1e-12, cv_error / np.maximum(total, 1e-12), 0.5)
+        return weight
+
+    def forecast(self, history: FloatArray) -> Forecast:
+        windows = check_history(history, self.history, self.name)
+        cv = ConstantVelocity(self.history, self.horizon, self.step_s).forecast(windows)
+        ctr = ConstantTurnRate(self.history, self.horizon, self.step_s).forecast(windows)
+        w = self.ctr_weight(windows)[:, None]
+        mean = w[..., None] * ctr.mean + (1.0 - w[..., None]) * cv.mean
+        disagreement = np.sum((ctr.mean - cv.mean) ** 2, axis=-1) / 3.0  # per axis
+        variance = w * ctr.rmse**2 + (1.0 - w) * cv.rmse**2 + w * (1.0 - w) * disagreement
+        return Forecast(mean=mean, rmse=np.sqrt(variance))

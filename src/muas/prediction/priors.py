@@ -21,7 +21,7 @@ from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
 from muas.prediction.calibration import Calibrated
 from muas.prediction.ekf import KalmanPredictor
-from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
 from muas.prediction.spread import SpreadModel, WithSpread
 
 SpreadKind = Literal["averaged", "per-window"]
@@ -74,6 +74,28 @@ PRIOR_RMSE_M: dict[str, tuple[float, ...]] = {
         380.5,
         401.1,
     ),
+    "blend": (
+        13.3,
+        23.7,
+        36.6,
+        51.5,
+        68.0,
+        85.8,
+        104.5,
+        123.8,
+        143.5,
+        163.5,
+        183.6,
+        203.8,
+        224.1,
+        244.3,
+        264.1,
+        283.3,
+        301.9,
+        319.8,
+        337.0,
+        353.7,
+    ),
     "ekf": (
         8.6,
         18.9,
@@ -119,12 +141,17 @@ def check_spread_kind(kind: str) -> SpreadKind:
 
 
 def physical_predictor(name: str, spread: SpreadKind = "averaged") -> Predictor:
-    """``cv``, ``ctr`` or ``ekf`` on the default window, with its prior spread.
+    """``cv``, ``ctr``, ``blend`` or ``ekf`` on the default window, with its prior spread.
 
     ``averaged``: the prior RMSE(t) above (generated maneuvering GA traffic);
     ``per-window``: each forecast's own spread from :func:`prior_spread`.
     """
-    makers = {"cv": ConstantVelocity, "ctr": ConstantTurnRate, "ekf": KalmanPredictor}
+    makers = {
+        "cv": ConstantVelocity,
+        "ctr": ConstantTurnRate,
+        "blend": BlendedTurn,
+        "ekf": KalmanPredictor,
+    }
     if name not in makers:
         raise MuasInputError(f"unknown physical predictor {name!r} ({', '.join(makers)})")
     averaged = Calibrated(makers[name](), np.asarray(PRIOR_RMSE_M[name]))

@@ -1,6 +1,6 @@
 """The predictor registry: every predictor's name, which are learned, how each is built.
 
-Physical predictors (``cv``, ``ctr``, ``ekf``) need no training: without a
+Physical predictors (``cv``, ``ctr``, ``blend``, ``ekf``) need no training: without a
 model directory they are built with the built-in prior RMSE(t) of
 :mod:`muas.prediction.priors`. Learned ones (``cnn``, ``lstm``, ``ekf-lstm``)
 come from a model directory written by ``muas train``
@@ -21,7 +21,7 @@ from muas.errors import MuasInputError
 from muas.prediction.base import Predictor
 from muas.prediction.priors import physical_predictor
 
-PHYSICAL = ("cv", "ctr", "ekf")
+PHYSICAL = ("cv", "ctr", "blend", "ekf")
 """Predictors built from their name alone."""
 LEARNED = ("cnn", "lstm", "ekf-lstm")
 """Predictors that need a model directory (``muas train``)."""

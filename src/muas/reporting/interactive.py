@@ -27,6 +27,7 @@ CLASS_COLOURS = {
 MODEL_COLOURS = {  # one per name of muas.prediction.registry.PREDICTORS (a test checks)
     "cv": "#7f7f7f",
     "ctr": "#bcbd22",
+    "blend": "#8c564b",
     "ekf": "#17becf",
     "cnn": "#ff7f0e",
     "lstm": "#2ca02c",
