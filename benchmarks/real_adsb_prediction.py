@@ -4,6 +4,8 @@
         [--representations track,speed] [--networks lstm,cnn] [--epochs 30]
         [--train-stride 10] [--test-stride 3] [--out results.csv]
 
+``--networks ''`` measures the physical baselines (cv, ctr, blend) alone.
+
 Each TABLE is a ``muas import-adsb`` table; they are combined as ``muas train``
 combines them (ids ``FILE/ID``). Whole flights (the id without import-adsb's
 ``-k`` piece number) are split 70/15/15 per source group (a table's name up to its
@@ -36,7 +38,7 @@ from muas.data.combine import combine_tables, source_names
 from muas.data.table import read_table
 from muas.data.windows import Windows, make_windows
 from muas.prediction.base import Forecast, Predictor, error_metrics
-from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
 from muas.prediction.pipeline import TrainingPlan, train_settings
 from muas.prediction.spread import fit_spread
 from muas.prediction.training import train_network
@@ -149,11 +151,11 @@ def main() -> None:
         flush=True,
     )
     rows: list[dict[str, object]] = []
-    baselines: list[Predictor] = [ConstantVelocity(), ConstantTurnRate()]
+    baselines: list[Predictor] = [ConstantVelocity(), ConstantTurnRate(), BlendedTurn()]
     for predictor in baselines:
         rows += evaluate(predictor.name, predictor, val, test, group)
     for representation in args.representations.split(","):
-        for network in args.networks.split(","):
+        for network in filter(None, args.networks.split(",")):
             plan = TrainingPlan(
                 representation=representation,
                 seed=args.seed,  # type: ignore[arg-type]
