@@ -62,7 +62,7 @@ def test_demo_writes_every_stage(demo_run: tuple[DemoResult, list[str]]) -> None
     assert result.reused == ()
     assert read_table(out / "maneuvers.parquet").n_trajectories == 15
     table2 = pd.read_csv(out / "table2.csv")
-    assert set(table2["model"]) == {"cv", "ctr", "blend", "ekf", "cnn", "lstm", "ekf-lstm"}
+    assert set(table2["model"]) == {"cv", "ctr", "ekf", "cnn", "lstm", "ekf-lstm"}
     assert "average" in set(table2["maneuver"])
     risk = pd.read_csv(out / "risk.csv")
     assert risk["p_total"].between(0, 1).all()

@@ -18,7 +18,7 @@ from muas.prediction.ekf import (
 from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
 from muas.prediction.pipeline import ModelBundle
 from muas.prediction.priors import physical_predictor
-from muas.prediction.registry import PREDICTORS
+from muas.prediction.registry import PREDICTORS, PRIOR_ONLY
 
 
 def _straight(n_steps: int = 30) -> np.ndarray:
@@ -38,6 +38,8 @@ def predictor(request: pytest.FixtureRequest, small_bundle: ModelBundle) -> Pred
     name, _, spread = request.param.partition(":")
     if spread:  # the in-loop priors with each forecast's own spread
         return physical_predictor(name, "per-window")
+    if name in PRIOR_ONLY:  # not held by model directories
+        return physical_predictor(name)
     return small_bundle.predictors[name]
 
 

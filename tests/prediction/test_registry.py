@@ -5,12 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+import numpy as np
 import pytest
 
 from muas.cli.prediction_commands import train
 from muas.cli.risk_commands import risk
 from muas.errors import MuasInputError
 from muas.prediction.calibration import Calibrated
+from muas.prediction.priors import PRIOR_RMSE_M
 from muas.prediction.registry import (
     LEARNED,
     NETWORKS,
@@ -73,6 +75,10 @@ def test_a_model_directory_builds_its_own_predictors(saved_bundle: Path) -> None
     assert build_predictor(None, saved_bundle).name == "ekf-lstm"
     for name in PREDICTORS:
         assert build_predictor(name, saved_bundle).name == name
+    # Model directories hold no blend (Table 2 keeps SPEC's six): its built-in prior.
+    blend = build_predictor("blend", saved_bundle)
+    assert isinstance(blend, Calibrated)
+    np.testing.assert_array_equal(blend.step_rmse, PRIOR_RMSE_M["blend"])
 
 
 def _choices(command: click.Command, option: str) -> list[str]:

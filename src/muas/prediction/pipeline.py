@@ -25,7 +25,7 @@ from muas.prediction.base import Predictor
 from muas.prediction.calibration import calibrate
 from muas.prediction.ekf import KalmanPredictor
 from muas.prediction.fusion import FusionChoice, fit_fusion
-from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, OutputMode
 from muas.prediction.priors import SpreadKind, check_spread_kind
 from muas.prediction.registry import NETWORKS
@@ -257,7 +257,6 @@ def train_models(
     for baseline in (
         ConstantVelocity(plan.history, plan.horizon, plan.step_s),
         ConstantTurnRate(plan.history, plan.horizon, plan.step_s),
-        BlendedTurn(plan.history, plan.horizon, plan.step_s),
         KalmanPredictor(plan.history, plan.horizon, plan.step_s),
     ):
         predictors[baseline.name] = calibrate(baseline, val.history, val.future)

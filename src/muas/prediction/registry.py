@@ -23,10 +23,14 @@ from muas.prediction.priors import physical_predictor
 
 PHYSICAL = ("cv", "ctr", "blend", "ekf")
 """Predictors built from their name alone."""
+PRIOR_ONLY = ("blend",)
+"""Physical predictors that model directories do not hold (Table 2 keeps SPEC's six
+models): always built with their built-in prior RMSE(t), with or without one."""
 LEARNED = ("cnn", "lstm", "ekf-lstm")
 """Predictors that need a model directory (``muas train``)."""
 PREDICTORS = (*PHYSICAL, *LEARNED)
-"""Every predictor name, in the order of Table 2's columns."""
+"""Every predictor name, in the order of Table 2's columns (Table 2 has all but
+:data:`PRIOR_ONLY`)."""
 NETWORKS = ("cnn", "lstm")
 """The learned predictors that ``muas train`` trains as networks (the EKF–LSTM
 is fitted on the trained LSTM)."""
@@ -101,7 +105,8 @@ def build_predictor(name: str | None, model_dir: str | Path | None = None) -> Pr
 
     Without ``model_dir`` a physical predictor is built with its prior RMSE(t);
     with one, the directory's predictor of that name is loaded (the physical
-    ones there are calibrated on the directory's validation split).
+    ones there are calibrated on the directory's validation split), but for the
+    :data:`PRIOR_ONLY` ones, which are always built with their prior.
 
     Raises:
         MuasInputError: an unknown name, a learned name without a model
@@ -110,7 +115,7 @@ def build_predictor(name: str | None, model_dir: str | Path | None = None) -> Pr
     """
     if name is not None:
         check_predictor_name(name)
-    if model_dir is None:
+    if model_dir is None or name in PRIOR_ONLY:
         chosen = name or default_predictor_name(None)
         if is_learned(chosen):
             raise MuasInputError(

@@ -33,7 +33,7 @@ from muas.prediction.base import Predictor
 from muas.prediction.calibration import Calibrated
 from muas.prediction.ekf import EkfSettings, KalmanPredictor
 from muas.prediction.fusion import EkfLstmPredictor, FusionChoice
-from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
+from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
 from muas.prediction.neural import NetworkSettings, NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import ModelBundle
 from muas.prediction.representation import representation_from_dict
@@ -142,7 +142,6 @@ def load_bundle(directory: str | Path) -> ModelBundle:
     for baseline in (
         ConstantVelocity(history, horizon, step),
         ConstantTurnRate(history, horizon, step),
-        BlendedTurn(history, horizon, step),
         KalmanPredictor(history, horizon, step),
     ):
         if baseline.name in calibration:
