@@ -1,4 +1,4 @@
-"""Physical baselines: constant velocity (CV) and constant turn rate (CTR).
+"""Physical baselines: constant velocity (CV), constant turn rate (CTR) and their blend.
 
 Both are fitted to the whole history by least squares, so that measurement
 noise on one sample does not wreck the forecast (a two-point CV does: the
