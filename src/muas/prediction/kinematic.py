@@ -1,6 +1,6 @@
 """Physical baselines: constant velocity (CV), constant turn rate (CTR) and their blend.
 
-Both are fitted to the whole history by least squares, so that measurement
+CV and CTR are fitted to the whole history by least squares, so that measurement
 noise on one sample does not wreck the forecast (a two-point CV does: the
 trial in the predictor issue saw 334 m ADE with 10 m noise, against 233 m for
 a least-squares fit).
