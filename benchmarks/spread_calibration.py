@@ -32,7 +32,7 @@ from muas.data.table import read_table
 from muas.data.windows import make_windows
 from muas.prediction.base import rmse_per_step
 from muas.prediction.ekf import KalmanPredictor
-from muas.prediction.kinematic import ConstantTurnRate, ConstantVelocity
+from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
 from muas.prediction.priors import physical_predictor
 from muas.prediction.spread import fit_spread
 
@@ -116,7 +116,7 @@ def main() -> None:
         val = val.select(keep)
     print(f"windows: {len(val)} validation, {len(test)} test; groups {sorted(set(group))}")
     rows = []
-    for predictor in (ConstantVelocity(), ConstantTurnRate(), KalmanPredictor()):
+    for predictor in (ConstantVelocity(), ConstantTurnRate(), BlendedTurn(), KalmanPredictor()):
         val_mean = predictor.forecast(val.history).mean
         test_mean = predictor.forecast(test.history).mean
         error = test_mean - test.future
