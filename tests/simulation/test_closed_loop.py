@@ -274,3 +274,36 @@ def test_only_risk_mpc_takes_the_near_term_and_the_immediate_alert() -> None:
     for monitor in monitors.values():
         assert monitor.settings.near_term_s == 0.0
         assert isinstance(monitor.alerting, ThresholdAlert)
+
+
+def weave(
+    amplitude_rad: float = 0.6, period_s: float = 12.0, duration_s: float = 45.0
+) -> Encounter:
+    """An intruder weaving at 50 m/s (heading π + A·sin(2πt/T)) whose mean track runs
+    head-on through the UAV's path."""
+    steps = round(duration_s / 0.1)
+    t = np.arange(steps + 1) * 0.1
+    heading = np.pi + amplitude_rad * np.sin(2 * np.pi * t / period_s)
+    velocity = 50.0 * np.column_stack([np.cos(heading), np.sin(heading)])
+    xy = np.array([1800.0, 0.0]) + np.vstack([[0.0, 0.0], np.cumsum(velocity[:-1] * 0.1, axis=0)])
+    xy[:, 1] -= xy[:, 1].mean()
+    intruder = np.column_stack([xy, np.full(len(t), 300.0)])
+    return Encounter(
+        "weave", np.array([0.0, 0.0, 300.0]), np.array([20.0, 0.0, 0.0]), intruder, 0.1
+    )
+
+
+def test_blend_alerts_earlier_than_ctr_on_a_weaving_intruder() -> None:
+    # CTR carries the turn of a weave that has already reversed: its forecast turns away
+    # from the UAV and the alert comes late; the blend leans to CV's average heading.
+    encounter = weave()
+    assert simulate(encounter, parse_method("none"), CTR, 2.0, 0).metrics["min_distance_3d_m"] < 10
+    lead, closest = {}, {}
+    for name in ("ctr", "blend"):
+        run = simulate(
+            encounter, parse_method(f"risk-mpc:{name}"), physical_predictor(name), 2.0, 0
+        )
+        lead[name] = encounter.unmitigated_cpa_s - run.metrics["alert_time_s"]
+        closest[name] = run.metrics["min_distance_3d_m"]
+    assert lead["blend"] >= lead["ctr"] + 4.0  # measured 13.4 s against 7.4 s
+    assert closest["blend"] >= closest["ctr"] + 30.0  # 117 m against 33 m
