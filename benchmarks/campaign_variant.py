@@ -1,7 +1,8 @@
 """Fly none and risk-mpc with loop settings changed (the Python API, no CLI flag).
 
     python benchmarks/campaign_variant.py OUT SUITE N SPREAD SEPARATION [JOBS]
-        [--min-margin M] [--plan-separation M] [--replan-shortfall M] [--threshold P]
+        [--min-margin M] [--vertical-separation M] [--plan-separation M]
+        [--replan-shortfall M] [--threshold P]
         [--joint-steps K]
         [--sensor white|adsb] [--near-term S] [--immediate P|none]
         [--methods none,risk-mpc] [--seed 0] [--noise 2]
@@ -13,7 +14,9 @@ SUITE is ``encounter-model``, ``nuisance`` or ``default`` (the JSBSim intruders 
 monitor's D_s = 40 m) or risk-mpc's D_s in metres
 (``SimulationSettings.risk_mpc_separation_m``). The options change risk-mpc's
 plan margin floor (``RiskMpcSettings.min_margin_m``), the separation its plan
-keeps (``plan_separation_m``), its fresh plans from the nominal path when a plan
+keeps (``plan_separation_m``), the vertical half-height of its conflict volume
+(``risk_mpc_vertical_separation_m``; with SEPARATION 152.4 and 30.48 the NMAC
+volume), its fresh plans from the nominal path when a plan
 falls short (``replan_shortfall_m``), its alert filter's on-threshold (the
 off-threshold is half of it) and the TDC's joint steps k (every method's: the
 look-ahead of P_total); ``--sensor`` is ``muas campaign --sensor``. Writes the
@@ -46,6 +49,7 @@ def main() -> None:
     parser.add_argument("separation")
     parser.add_argument("jobs", type=int, nargs="?", default=2)
     parser.add_argument("--min-margin", type=float)
+    parser.add_argument("--vertical-separation", type=float)
     parser.add_argument("--plan-separation", type=float)
     parser.add_argument("--replan-shortfall", type=float)
     parser.add_argument("--threshold", type=float)
@@ -63,6 +67,8 @@ def main() -> None:
         prior_spread=check_spread_kind(args.spread),
         risk_mpc_separation_m=None if args.separation == "none" else float(args.separation),
     )
+    if args.vertical_separation is not None:
+        simulation = replace(simulation, risk_mpc_vertical_separation_m=args.vertical_separation)
     risk = simulation.risk_mpc
     if args.min_margin is not None:
         risk = replace(risk, min_margin_m=args.min_margin)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -191,3 +192,66 @@ def test_pairs_proved_apart_have_exactly_zero_risk(rule: str, joint_kind: str) -
 
     possible, _ = _candidates(*estimator._cones(path_a, rmse, path_b, rmse), estimator.settings)
     np.testing.assert_array_equal(apart, ~possible.reshape(n, -1).any(axis=1))
+
+
+NMAC = {"separation_m": 152.4, "vertical_separation_m": 30.48}
+
+
+@pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
+def test_an_ellipsoidal_volume_counts_only_what_lies_inside_it(rule: str) -> None:
+    # Tight cones (0.2 m), so that the geometry decides: a pass 60 m above is inside a
+    # 152 m sphere but outside the NMAC volume (±30 m); a pass 20 m above and 100 m
+    # abeam lies inside both ((100/152)² + (20/30.5)² = 0.86 < 1).
+    tight = np.full(21, 0.1)
+    sphere = TdcEstimator(TdcSettings(rule=rule, separation_m=152.4))  # type: ignore[arg-type]
+    nmac = TdcEstimator(TdcSettings(rule=rule, **NMAC))  # type: ignore[arg-type]
+    above = path([1500, 0, 360], [-50, 0, 0])
+    abeam = path([1500, 100, 320], [-50, 0, 0])
+    assert estimate(sphere, above, rmse=tight).p_total[0] == 1.0
+    assert estimate(nmac, above, rmse=tight).p_total[0] == 0.0
+    assert estimate(nmac, abeam, rmse=tight).p_total[0] == 1.0
+    # Just outside the ellipsoid ((100/152)² + (25/30.5)² = 1.10): nothing.
+    outside = path([1500, 100, 325], [-50, 0, 0])
+    assert estimate(nmac, outside, rmse=tight).p_total[0] == 0.0
+
+
+@pytest.mark.parametrize("case", ["head-on", "parallel 50 m", "parallel 100 m", "crossing"])
+def test_the_ellipsoidal_volume_agrees_with_the_reference(case: str) -> None:
+    # Wide cones (40 m at the tip) against the disk reference stretched the same way,
+    # with intruders 20 m above: the stretch keeps the estimate exact.
+    intruder = CASES[case] + [0.0, 0.0, 20.0]
+    settings = TdcSettings(rule="time-aligned", **NMAC)  # type: ignore[arg-type]
+    aligned = estimate(TdcEstimator(settings), intruder, seed=1)
+    many = replace(settings, trials=20_000)
+    reference = estimate(GaussianReference(many, distribution="disk"), intruder, seed=2)
+    ours, theirs = aligned.p_by_start[0], reference.p_by_start[0]
+    pooled = (ours * 1000 + theirs * 20000) / 21000
+    se = np.sqrt(pooled * (1 - pooled) * (1 / 1000 + 1 / 20000))
+    assert np.all(np.abs(ours - theirs) <= 3 * se + 1e-12)
+    # Not trivial: the flat volume misses draws that a sphere of the same radius counts.
+    sphere = estimate(TdcEstimator(replace(settings, vertical_separation_m=None)), intruder, seed=1)
+    assert sphere.p_total[0] > aligned.p_total[0] or sphere.p_total[0] == 1.0
+
+
+@pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
+def test_the_shortcuts_stay_exact_with_an_ellipsoidal_volume(rule: str) -> None:
+    rng = np.random.default_rng(6)
+    n, steps = 300, 20
+    t = np.arange(steps + 1, dtype=float)
+    start_b = rng.uniform(-1500, 1500, (n, 3)) * np.array([1, 1, 0.1])
+    velocity_a = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, 0.1])
+    velocity_b = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, 0.1])
+    path_a = t[None, :, None] * velocity_a[:, None]
+    path_b = start_b[:, None] + t[None, :, None] * velocity_b[:, None]
+    rmse = np.broadcast_to(4.0 * t, (n, steps + 1)).copy()
+    estimator = TdcEstimator(TdcSettings(trials=2000, rule=rule, joint="event", **NMAC))  # type: ignore[arg-type]
+    apart = estimator.impossible(path_a, rmse, path_b, rmse)
+    result = estimator.estimate(path_a, rmse, path_b, rmse, np.random.default_rng(0))
+    assert np.all(result.p_total[apart] == 0.0)
+    assert 0.2 * n < apart.sum() < n
+    assert np.all(~apart[result.p_total > 0])
+
+
+def test_bad_vertical_separation() -> None:
+    with pytest.raises(MuasInputError, match="vertical separation must be a positive distance"):
+        TdcSettings(vertical_separation_m=0.0)

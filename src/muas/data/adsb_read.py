@@ -125,7 +125,7 @@ def epoch_seconds(values: pd.Series) -> NDArray[np.float64]:
         return _datetimes_to_seconds(stamps)
     numeric = pd.to_numeric(values, errors="coerce")
     if numeric.notna().sum() >= max(1, values.notna().sum() // 2):
-        seconds = numeric.to_numpy(dtype=float, na_value=np.nan)
+        seconds: NDArray[np.float64] = numeric.to_numpy(dtype=float, na_value=np.nan)
         magnitude = np.nanmedian(np.abs(seconds)) if np.isfinite(seconds).any() else 0.0
         for threshold, scale in ((1e17, 1e-9), (1e14, 1e-6), (1e11, 1e-3)):
             if magnitude > threshold:

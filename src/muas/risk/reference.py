@@ -141,6 +141,8 @@ class GaussianReference:
                     + _disk_errors(mean_a, sigma_a, s.trials, s.radius_scale, rng, own)
                     - _disk_errors(mean_b, sigma_b, s.trials, s.radius_scale, rng, other)
                 )
+            if s.vertical_stretch is not None:  # the ellipsoidal volume as a sphere
+                separation = separation * np.array([1.0, 1.0, s.vertical_stretch])
             # Closest approach along the straight segments between sampled times.
             closest = segment_distance_sq(separation[:, :, :-1], separation[:, :, 1:]).min(axis=-1)
             hit = closest < s.separation_m**2

@@ -75,6 +75,14 @@ class TdcSettings:
     """k: cones starting 0..k−1 steps ahead are combined into P_total."""
     separation_m: float = 40.0
     """D_s: points closer than this are a conflict (paper: 40 m)."""
+    vertical_separation_m: float | None = None
+    """Vertical half-height of the conflict volume, m. ``None`` (the paper): a sphere
+    of radius D_s. A value: an ellipsoid D_s in radius horizontally and this high
+    above and below, so that the estimate can ask about the volume a safety case
+    counts, e.g. the NMAC volume (500 ft across and ±100 ft high: D_s = 152.4 m,
+    this 30.48 m; the ellipsoid lies inside that cylinder, touching it at the
+    middle and at the top and bottom). Computed exactly by stretching the vertical
+    axis by D_s / this, where the volume is a sphere of radius D_s."""
     alert_threshold: float = 0.1
     """Alert when P_total exceeds this (paper: 0.1)."""
     radius_scale: float = 2.0
@@ -94,6 +102,9 @@ class TdcSettings:
                 raise MuasInputError(f"TDC {name} must be an integer >= 1, got {value!r}")
         if not (self.separation_m > 0 and math.isfinite(self.separation_m)):
             raise MuasInputError(f"separation must be a positive distance, got {self.separation_m}")
+        vertical = self.vertical_separation_m
+        if vertical is not None and not (vertical > 0 and math.isfinite(vertical)):
+            raise MuasInputError(f"vertical separation must be a positive distance, got {vertical}")
         if not 0 <= self.alert_threshold <= 1:
             raise MuasInputError(f"alert threshold must be in [0, 1], got {self.alert_threshold}")
         if not self.radius_scale >= 0:
@@ -102,6 +113,14 @@ class TdcSettings:
             raise MuasInputError(f"unknown TDC rule {self.rule!r} (any-pair, time-aligned)")
         if self.joint not in ("product", "event"):
             raise MuasInputError(f"unknown TDC joint {self.joint!r} (product, event)")
+
+    @property
+    def vertical_stretch(self) -> float | None:
+        """D_s / vertical separation: the factor that makes the conflict volume a
+        sphere of radius D_s (``None`` for the paper's sphere)."""
+        if self.vertical_separation_m is None:
+            return None
+        return self.separation_m / self.vertical_separation_m
 
     @property
     def steps_needed(self) -> int:
@@ -145,6 +164,38 @@ def orthonormal_basis(axis: FloatArray) -> FloatArray:
     first = np.where(norm > 1e-9, horizontal, east_normal)
     first = first / np.sqrt(np.sum(first**2, axis=-1, keepdims=True))
     return np.stack([first, _cross(axis, first)], axis=-2)
+
+
+def stretch_vertical(cones: Cones, factor: float) -> Cones:
+    """The cones with every vertical coordinate multiplied by ``factor``.
+
+    A linear map, so a point of a cone maps to the same point of the stretched
+    cone: vertices and axes (through the tip) are stretched, the basis vectors
+    too (they stop being unit vectors; the radius keeps its meaning as the
+    scale of the disc draw). An ellipsoidal conflict volume D_s across and
+    D_s / ``factor`` high becomes the sphere of radius D_s."""
+    scale = np.array([1.0, 1.0, factor])
+    vertex = cones.vertex * scale
+    d = cones.axis * cones.length[..., None] * scale
+    length = np.linalg.norm(d, axis=-1)
+    axis = np.where(length[..., None] > 1e-9, d / np.maximum(length, 1e-12)[..., None], [1.0, 0, 0])
+    return Cones(vertex, axis, length, cones.radius, cones.basis * scale)
+
+
+def reach(cones: Cones, settings: TdcSettings) -> FloatArray:
+    """(..., N): how far a disc point of each level can lie from the level's centre.
+
+    The radius, times the largest stretch of the disc's basis where the vertical
+    axis is stretched (:func:`stretch_vertical`): the bound that the certain and
+    impossible shortcuts need to stay exact."""
+    if settings.vertical_stretch is None:
+        return cones.radius
+    e1, e2 = cones.basis[..., 0, :], cones.basis[..., 1, :]
+    a, b, c = np.sum(e1 * e1, -1), np.sum(e1 * e2, -1), np.sum(e2 * e2, -1)
+    # The largest singular value of the 2 × 3 basis: √ of its Gram matrix's larger eigenvalue.
+    largest = np.sqrt((a + c) / 2 + np.sqrt(((a - c) / 2) ** 2 + b**2))
+    result: FloatArray = cones.radius * largest[..., None]
+    return result
 
 
 def build_cones(
@@ -225,16 +276,17 @@ def _candidates(
     """Level pairs worth measuring (B, N, N), and entries certain to conflict (B,)."""
     centres_a, centres_b = level_centres(a), level_centres(b)
     limit = settings.separation_m
+    reach_a, reach_b = reach(a, settings), reach(b, settings)
     if settings.rule == "any-pair":
-        reach = a.radius[:, :, None] + b.radius[:, None, :]  # (B, N, N)
+        pair_reach = reach_a[:, :, None] + reach_b[:, None, :]  # (B, N, N)
         gap = np.linalg.norm(centres_a[:, :, None] - centres_b[:, None, :], axis=-1)
-        return gap - reach < limit, (gap + reach < limit).any(axis=(1, 2))
+        return gap - pair_reach < limit, (gap + pair_reach < limit).any(axis=(1, 2))
     # Time-aligned: segment i joins the relative positions at levels i-1 and i
     # (the vertices before level 0); its points move by at most the larger reach.
     # Only the level diagonal is used: the (B, N, N) reach is not built.
     relative = np.concatenate([(a.vertex - b.vertex)[:, None], centres_a - centres_b], axis=1)
     gap = np.sqrt(segment_distance_sq(relative[:, :-1], relative[:, 1:]))  # (B, N)
-    level_reach = a.radius + b.radius
+    level_reach = reach_a + reach_b
     segment_reach = np.maximum(
         level_reach,
         np.concatenate([np.zeros_like(level_reach[:, :1]), level_reach[:, :-1]], axis=1),
@@ -405,6 +457,8 @@ class TdcEstimator:
             np.concatenate([grid, grid]),
             s,
         )
+        if s.vertical_stretch is not None:
+            both = stretch_vertical(both, s.vertical_stretch)
         own_rows = np.repeat(np.arange(2 * n_pairs) < n_pairs, k).reshape(2 * n_pairs, k)
         return _select(both, own_rows), _select(both, ~own_rows)
 
@@ -434,7 +488,7 @@ class TdcEstimator:
                 axis=1,
             )
             gap = np.sqrt(segment_distance_sq(relative[:, :-1], relative[:, 1:]))
-            level_reach = flat_a.radius + flat_b.radius
+            level_reach = reach(flat_a, self.settings) + reach(flat_b, self.settings)
             previous = np.concatenate([np.zeros_like(level_reach[:, :1]), level_reach[:, :-1]], 1)
             possible = gap - np.maximum(level_reach, previous) < limit
         else:

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from scipy.stats import norm
 
@@ -444,7 +445,7 @@ class AirspaceRun:
 
     def _events(
         self,
-        ids: FloatArray,
+        ids: NDArray[np.int_],
         positions: FloatArray,
         n: int,
         events: dict[tuple[str, str], PairEvents],

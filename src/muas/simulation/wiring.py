@@ -69,6 +69,10 @@ class SimulationSettings:
     40 m); a user may set the separation its planner keeps (``plan_separation_m``,
     160 m, past the NMAC volume), so that the alert asks about the event the plan
     avoids."""
+    risk_mpc_vertical_separation_m: float | None = None
+    """Vertical half-height of ``risk-mpc``'s conflict volume, m
+    (``TdcSettings.vertical_separation_m``): ``None`` keeps the sphere of radius D_s;
+    with D_s = 152.4 and 30.48 the alert asks about the NMAC volume itself."""
     prior_spread: SpreadKind = "averaged"
     """Spread of an in-loop physical predictor (no model directory): its prior RMSE(t)
     averaged over generated GA maneuvers, or each forecast's own spread fitted on
@@ -102,6 +106,8 @@ def build_monitor(
         )
         if settings.risk_mpc_separation_m is not None:
             tdc = replace(tdc, separation_m=settings.risk_mpc_separation_m)
+        if settings.risk_mpc_vertical_separation_m is not None:
+            tdc = replace(tdc, vertical_separation_m=settings.risk_mpc_vertical_separation_m)
         monitor_settings = replace(monitor_settings, tdc=tdc)
         alerting = make_alert_rule(settings.risk_mpc_alert)
         monitor_settings = replace(monitor_settings, near_term_s=settings.risk_mpc_near_term_s)
