@@ -1,7 +1,8 @@
 """Fly none and risk-mpc with loop settings changed (the Python API, no CLI flag).
 
     python benchmarks/campaign_variant.py OUT SUITE N SPREAD SEPARATION [JOBS]
-        [--min-margin M] [--vertical-separation M] [--plan-separation M]
+        [--min-margin M] [--vertical-separation M] [--vertical-spread F]
+        [--plan-separation M]
         [--replan-shortfall M] [--threshold P]
         [--joint-steps K]
         [--sensor white|adsb] [--near-term S] [--immediate P|none]
@@ -50,6 +51,7 @@ def main() -> None:
     parser.add_argument("jobs", type=int, nargs="?", default=2)
     parser.add_argument("--min-margin", type=float)
     parser.add_argument("--vertical-separation", type=float)
+    parser.add_argument("--vertical-spread", type=float)
     parser.add_argument("--plan-separation", type=float)
     parser.add_argument("--replan-shortfall", type=float)
     parser.add_argument("--threshold", type=float)
@@ -69,6 +71,8 @@ def main() -> None:
     )
     if args.vertical_separation is not None:
         simulation = replace(simulation, risk_mpc_vertical_separation_m=args.vertical_separation)
+    if args.vertical_spread is not None:
+        simulation = replace(simulation, risk_mpc_vertical_spread_scale=args.vertical_spread)
     risk = simulation.risk_mpc
     if args.min_margin is not None:
         risk = replace(risk, min_margin_m=args.min_margin)

@@ -215,12 +215,13 @@ def test_an_ellipsoidal_volume_counts_only_what_lies_inside_it(rule: str) -> Non
     assert estimate(nmac, outside, rmse=tight).p_total[0] == 0.0
 
 
+@pytest.mark.parametrize("flat", [1.0, 0.3])
 @pytest.mark.parametrize("case", ["head-on", "parallel 50 m", "parallel 100 m", "crossing"])
-def test_the_ellipsoidal_volume_agrees_with_the_reference(case: str) -> None:
-    # Wide cones (40 m at the tip) against the disk reference stretched the same way,
-    # with intruders 20 m above: the stretch keeps the estimate exact.
+def test_the_ellipsoidal_volume_agrees_with_the_reference(case: str, flat: float) -> None:
+    # Wide cones (40 m at the tip; round or flattened discs) against the disk reference
+    # stretched the same way, with intruders 20 m above: the stretch keeps the estimate exact.
     intruder = CASES[case] + [0.0, 0.0, 20.0]
-    settings = TdcSettings(rule="time-aligned", **NMAC)  # type: ignore[arg-type]
+    settings = TdcSettings(rule="time-aligned", vertical_spread_scale=flat, **NMAC)  # type: ignore[arg-type]
     aligned = estimate(TdcEstimator(settings), intruder, seed=1)
     many = replace(settings, trials=20_000)
     reference = estimate(GaussianReference(many, distribution="disk"), intruder, seed=2)
@@ -244,7 +245,8 @@ def test_the_shortcuts_stay_exact_with_an_ellipsoidal_volume(rule: str) -> None:
     path_a = t[None, :, None] * velocity_a[:, None]
     path_b = start_b[:, None] + t[None, :, None] * velocity_b[:, None]
     rmse = np.broadcast_to(4.0 * t, (n, steps + 1)).copy()
-    estimator = TdcEstimator(TdcSettings(trials=2000, rule=rule, joint="event", **NMAC))  # type: ignore[arg-type]
+    settings = TdcSettings(trials=2000, rule=rule, joint="event", vertical_spread_scale=0.3, **NMAC)  # type: ignore[arg-type]
+    estimator = TdcEstimator(settings)
     apart = estimator.impossible(path_a, rmse, path_b, rmse)
     result = estimator.estimate(path_a, rmse, path_b, rmse, np.random.default_rng(0))
     assert np.all(result.p_total[apart] == 0.0)
@@ -252,6 +254,18 @@ def test_the_shortcuts_stay_exact_with_an_ellipsoidal_volume(rule: str) -> None:
     assert np.all(~apart[result.p_total > 0])
 
 
+def test_flattened_discs_lower_the_risk_of_a_pass_above() -> None:
+    # 40 m above a head-on track, cones 40 m wide at the tip: round discs reach down into
+    # the NMAC volume, discs a tenth as high do not.
+    intruder = CASES["head-on"] + [0.0, 0.0, 40.0]
+    round_discs = estimate(TdcEstimator(TdcSettings(rule="time-aligned", **NMAC)), intruder)  # type: ignore[arg-type]
+    flat = TdcSettings(rule="time-aligned", vertical_spread_scale=0.1, **NMAC)  # type: ignore[arg-type]
+    assert round_discs.p_total[0] > 0.3
+    assert estimate(TdcEstimator(flat), intruder).p_total[0] < 0.05
+
+
 def test_bad_vertical_separation() -> None:
     with pytest.raises(MuasInputError, match="vertical separation must be a positive distance"):
         TdcSettings(vertical_separation_m=0.0)
+    with pytest.raises(MuasInputError, match="vertical spread scale must be positive"):
+        TdcSettings(vertical_spread_scale=0.0)

@@ -132,16 +132,16 @@ class GaussianReference:
                     draws = shared[:, :, columns]
                 else:
                     draws = rng.standard_normal((n_pairs, s.trials, s.levels + 1, 3))
-                separation = offset[:, None] + sigma[:, None, :, None] * draws
+                noise = sigma[:, None, :, None] * draws
             else:
                 own = shared[:2, ..., columns] if event else None
                 other = shared[2:, ..., columns] if event else None
-                separation = (
-                    offset[:, None]
-                    + _disk_errors(mean_a, sigma_a, s.trials, s.radius_scale, rng, own)
-                    - _disk_errors(mean_b, sigma_b, s.trials, s.radius_scale, rng, other)
-                )
-            if s.vertical_stretch is not None:  # the ellipsoidal volume as a sphere
+                noise = _disk_errors(
+                    mean_a, sigma_a, s.trials, s.radius_scale, rng, own
+                ) - _disk_errors(mean_b, sigma_b, s.trials, s.radius_scale, rng, other)
+            # The cones' flattened discs, then the ellipsoidal volume as a sphere.
+            separation = offset[:, None] + noise * np.array([1.0, 1.0, s.vertical_spread_scale])
+            if s.vertical_stretch is not None:
                 separation = separation * np.array([1.0, 1.0, s.vertical_stretch])
             # Closest approach along the straight segments between sampled times.
             closest = segment_distance_sq(separation[:, :, :-1], separation[:, :, 1:]).min(axis=-1)

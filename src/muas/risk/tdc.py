@@ -83,6 +83,13 @@ class TdcSettings:
     this 30.48 m; the ellipsoid lies inside that cylinder, touching it at the
     middle and at the top and bottom). Computed exactly by stretching the vertical
     axis by D_s / this, where the volume is a sphere of radius D_s."""
+    vertical_spread_scale: float = 1.0
+    """The cones' vertical extent relative to their horizontal one: every disc point's
+    vertical offset from the axis times this (1: the paper's round discs). Forecast
+    errors of aircraft are mostly horizontal (encounter-model traffic, per axis:
+    vertical 12 m against horizontal 45 m at 10 s for ``blend``), and a flat
+    conflict volume (``vertical_separation_m``) makes the vertical spread count
+    D_s / that many times over."""
     alert_threshold: float = 0.1
     """Alert when P_total exceeds this (paper: 0.1)."""
     radius_scale: float = 2.0
@@ -102,6 +109,9 @@ class TdcSettings:
                 raise MuasInputError(f"TDC {name} must be an integer >= 1, got {value!r}")
         if not (self.separation_m > 0 and math.isfinite(self.separation_m)):
             raise MuasInputError(f"separation must be a positive distance, got {self.separation_m}")
+        scale = self.vertical_spread_scale
+        if not (scale > 0 and math.isfinite(scale)):
+            raise MuasInputError(f"vertical spread scale must be positive, got {scale}")
         vertical = self.vertical_separation_m
         if vertical is not None and not (vertical > 0 and math.isfinite(vertical)):
             raise MuasInputError(f"vertical separation must be a positive distance, got {vertical}")
@@ -121,6 +131,11 @@ class TdcSettings:
         if self.vertical_separation_m is None:
             return None
         return self.separation_m / self.vertical_separation_m
+
+    @property
+    def anisotropic(self) -> bool:
+        """Whether the cones' discs are not round in the frame the conflict is checked in."""
+        return self.vertical_stretch is not None or self.vertical_spread_scale != 1.0
 
     @property
     def steps_needed(self) -> int:
@@ -166,6 +181,18 @@ def orthonormal_basis(axis: FloatArray) -> FloatArray:
     return np.stack([first, _cross(axis, first)], axis=-2)
 
 
+def flatten_discs(cones: Cones, factor: float) -> Cones:
+    """The cones with every disc point's vertical offset from the axis times ``factor``
+    (the basis vectors' vertical components scaled; centres unchanged)."""
+    return Cones(
+        cones.vertex,
+        cones.axis,
+        cones.length,
+        cones.radius,
+        cones.basis * np.array([1.0, 1.0, factor]),
+    )
+
+
 def stretch_vertical(cones: Cones, factor: float) -> Cones:
     """The cones with every vertical coordinate multiplied by ``factor``.
 
@@ -188,7 +215,7 @@ def reach(cones: Cones, settings: TdcSettings) -> FloatArray:
     The radius, times the largest stretch of the disc's basis where the vertical
     axis is stretched (:func:`stretch_vertical`): the bound that the certain and
     impossible shortcuts need to stay exact."""
-    if settings.vertical_stretch is None:
+    if not settings.anisotropic:
         return cones.radius
     e1, e2 = cones.basis[..., 0, :], cones.basis[..., 1, :]
     a, b, c = np.sum(e1 * e1, -1), np.sum(e1 * e2, -1), np.sum(e2 * e2, -1)
@@ -457,6 +484,8 @@ class TdcEstimator:
             np.concatenate([grid, grid]),
             s,
         )
+        if s.vertical_spread_scale != 1.0:
+            both = flatten_discs(both, s.vertical_spread_scale)
         if s.vertical_stretch is not None:
             both = stretch_vertical(both, s.vertical_stretch)
         own_rows = np.repeat(np.arange(2 * n_pairs) < n_pairs, k).reshape(2 * n_pairs, k)

@@ -73,6 +73,9 @@ class SimulationSettings:
     """Vertical half-height of ``risk-mpc``'s conflict volume, m
     (``TdcSettings.vertical_separation_m``): ``None`` keeps the sphere of radius D_s;
     with D_s = 152.4 and 30.48 the alert asks about the NMAC volume itself."""
+    risk_mpc_vertical_spread_scale: float = 1.0
+    """``risk-mpc``'s cones' vertical extent relative to their horizontal one
+    (``TdcSettings.vertical_spread_scale``; 1: round discs)."""
     prior_spread: SpreadKind = "averaged"
     """Spread of an in-loop physical predictor (no model directory): its prior RMSE(t)
     averaged over generated GA maneuvers, or each forecast's own spread fitted on
@@ -108,6 +111,8 @@ def build_monitor(
             tdc = replace(tdc, separation_m=settings.risk_mpc_separation_m)
         if settings.risk_mpc_vertical_separation_m is not None:
             tdc = replace(tdc, vertical_separation_m=settings.risk_mpc_vertical_separation_m)
+        if settings.risk_mpc_vertical_spread_scale != 1.0:
+            tdc = replace(tdc, vertical_spread_scale=settings.risk_mpc_vertical_spread_scale)
         monitor_settings = replace(monitor_settings, tdc=tdc)
         alerting = make_alert_rule(settings.risk_mpc_alert)
         monitor_settings = replace(monitor_settings, near_term_s=settings.risk_mpc_near_term_s)
