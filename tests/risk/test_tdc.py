@@ -269,3 +269,36 @@ def test_bad_vertical_separation() -> None:
         TdcSettings(vertical_separation_m=0.0)
     with pytest.raises(MuasInputError, match="vertical spread scale must be positive"):
         TdcSettings(vertical_spread_scale=0.0)
+
+
+def test_a_vertical_spread_equal_to_the_horizontal_one_changes_nothing() -> None:
+    both = np.stack([RMSE, RMSE], axis=-1)  # (S, 2): horizontal, vertical
+    estimator = TdcEstimator(TdcSettings(rule="time-aligned", joint="event"))
+    for case in ("crossing", "parallel 50 m"):
+        round_ = estimate(estimator, CASES[case], seed=4)
+        columns = estimator.estimate(OWN, both, CASES[case], both, np.random.default_rng(4))
+        np.testing.assert_array_equal(columns.p_by_start, round_.p_by_start)
+
+
+@pytest.mark.parametrize("case", ["head-on", "parallel 50 m", "crossing"])
+def test_a_separate_vertical_spread_agrees_with_the_reference(case: str) -> None:
+    # Elliptical discs: the forecasts' own vertical RMSE (a quarter of the horizontal one),
+    # intruders 25 m above, the NMAC volume; the disk reference draws the same ellipses.
+    intruder = CASES[case] + [0.0, 0.0, 25.0]
+    spread = np.stack([RMSE, RMSE / 4], axis=-1)
+    settings = TdcSettings(rule="time-aligned", **NMAC)  # type: ignore[arg-type]
+    ours = TdcEstimator(settings).estimate(OWN, spread, intruder, spread, np.random.default_rng(1))
+    reference = GaussianReference(replace(settings, trials=20_000), distribution="disk")
+    theirs = reference.estimate(OWN, spread, intruder, spread, np.random.default_rng(2))
+    p, q = ours.p_by_start[0], theirs.p_by_start[0]
+    pooled = (p * 1000 + q * 20000) / 21000
+    se = np.sqrt(pooled * (1 - pooled) * (1 / 1000 + 1 / 20000))
+    assert np.all(np.abs(p - q) <= 3 * se + 1e-12)
+    # The flat discs count fewer of the 25 m-above draws than round ones would.
+    round_ = TdcEstimator(settings).estimate(OWN, RMSE, intruder, RMSE, np.random.default_rng(1))
+    assert ours.p_total[0] < round_.p_total[0] or round_.p_total[0] in (0.0, 1.0)
+
+
+def test_a_vertical_spread_of_the_wrong_shape_is_refused() -> None:
+    with pytest.raises(MuasInputError, match="RMSE shape"):
+        TdcEstimator().estimate(OWN, np.stack([RMSE] * 3, -1), OWN, RMSE, np.random.default_rng(0))

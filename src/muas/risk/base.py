@@ -88,16 +88,18 @@ class RiskEstimate:
 
 
 def check_path(path: FloatArray, rmse: FloatArray, name: str) -> tuple[FloatArray, FloatArray]:
-    """Validate a forecast path (..., S, 3) and its RMSE (..., S); one clear error otherwise."""
+    """Validate a forecast path (..., S, 3) and its RMSE: (..., S) per axis, or (..., S, 2)
+    horizontal per axis and vertical (an anisotropic spread); one clear error otherwise."""
     path = np.asarray(path, dtype=float)
     rmse = np.asarray(rmse, dtype=float)
     if path.ndim < 2 or path.shape[-1] != 3 or path.shape[-2] < 2:
         raise MuasInputError(
             f"{name}: forecast path must have shape (..., steps >= 2, 3), got {path.shape}"
         )
-    if rmse.shape != path.shape[:-1]:
+    if rmse.shape not in (path.shape[:-1], (*path.shape[:-1], 2)):
         raise MuasInputError(
-            f"{name}: RMSE shape {rmse.shape} does not match the path {path.shape[:-1]}"
+            f"{name}: RMSE shape {rmse.shape} does not match the path {path.shape[:-1]} "
+            "(or the path with (horizontal, vertical) columns)"
         )
     if not np.isfinite(path).all():
         raise MuasInputError(f"{name}: forecast holds NaN or infinite positions")
@@ -109,13 +111,16 @@ def check_path(path: FloatArray, rmse: FloatArray, name: str) -> tuple[FloatArra
 def check_pair(
     path_a: FloatArray, rmse_a: FloatArray, path_b: FloatArray, rmse_b: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Validate own and intruder forecasts; returns them batched as (P, S, 3) and (P, S)."""
+    """Validate own and intruder forecasts; returns them batched as (P, S, 3) and (P, S),
+    or the RMSE as (P, S, 2) (horizontal, vertical) for both where either is anisotropic."""
     path_a, rmse_a = check_path(path_a, rmse_a, "own forecast")
     path_b, rmse_b = check_path(path_b, rmse_b, "intruder forecast")
     if path_a.ndim == 2:
         path_a, rmse_a = path_a[None], rmse_a[None]
     if path_b.ndim == 2:
         path_b, rmse_b = path_b[None], rmse_b[None]
+    if rmse_a.ndim != rmse_b.ndim:  # one isotropic: the same spread in both columns
+        rmse_a, rmse_b = (r if r.ndim == 3 else np.stack([r, r], axis=-1) for r in (rmse_a, rmse_b))
     if path_a.shape != path_b.shape:
         raise MuasInputError(
             f"own and intruder forecasts differ in shape: {path_a.shape} vs {path_b.shape}"
@@ -128,7 +133,8 @@ class RiskEstimator(Protocol):
     """Turns two forecasts with uncertainty into collision probabilities.
 
     Paths are (P, S, 3) metres: index 0 the position now, then the forecast
-    steps; RMSE is (P, S) per-axis metres (0 now, or the tracking error).
+    steps; RMSE is (P, S) per-axis metres (0 now, or the tracking error), or
+    (P, S, 2): the horizontal per-axis and the vertical RMSE.
     """
 
     @property

@@ -142,7 +142,8 @@ def cone_conflicts(
 ) -> NDArray[np.bool_]:  # pragma: no cover - compiled
     """Conflict flags (B, T) of B cone pairs over T = ``trials`` trials.
 
-    Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels).
+    Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels), but the radii
+    (B, N, 2): the discs' semi-axes along the first and the second basis vector.
     Cone pair b draws level i of trial t from row ``draw_row[b]`` (B,) and
     column ``level_column[b, i]`` (B, N), both ≥ 0: pairs given the same row
     and column share that draw. ``candidates`` (B, N, N) level pairs to
@@ -303,18 +304,18 @@ def _place(
     out: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
     """Cone b's point at each needed level for the block's trials, (N, 3, BLOCK):
-    its disc draw scaled into the level's disc."""
+    its disc draw scaled into the level's disc (an ellipse of semi-axes ``radius[b, i]``)."""
     for i in range(centre.shape[1]):
         if not needed[b, i]:
             continue
         c = level_column[b, i]
-        r = radius[b, i]
+        r1, r2 = radius[b, i, 0], radius[b, i, 1]
         for k in range(3):
             origin, e1, e2 = centre[b, i, k], basis[b, 0, k], basis[b, 1, k]
             row = out[i, k]
             dx, dy = discs[c, side, 0], discs[c, side, 1]
             for s in range(size):
-                row[s] = origin + (r * dx[s]) * e1 + (r * dy[s]) * e2
+                row[s] = origin + (r1 * dx[s]) * e1 + (r2 * dy[s]) * e2
 
 
 @numba.njit(cache=True, nogil=True)
@@ -382,7 +383,8 @@ def _aligned_block(
         if not needed[b, i]:
             continue
         c = level_column[b, i]
-        ra, rb = radius_a[b, i], radius_b[b, i]
+        ra1, ra2 = radius_a[b, i, 0], radius_a[b, i, 1]
+        rb1, rb2 = radius_b[b, i, 0], radius_b[b, i, 1]
         for k in range(3):
             oa, a1, a2 = centre_a[b, i, k], basis_a[b, 0, k], basis_a[b, 1, k]
             ob, b1, b2 = centre_b[b, i, k], basis_b[b, 0, k], basis_b[b, 1, k]
@@ -390,8 +392,8 @@ def _aligned_block(
             xb, yb = discs[c, 1, 0], discs[c, 1, 1]
             row = current[k]
             for s in range(size):
-                row[s] = (oa + (ra * xa[s]) * a1 + (ra * ya[s]) * a2) - (
-                    ob + (rb * xb[s]) * b1 + (rb * yb[s]) * b2
+                row[s] = (oa + (ra1 * xa[s]) * a1 + (ra2 * ya[s]) * a2) - (
+                    ob + (rb1 * xb[s]) * b1 + (rb2 * yb[s]) * b2
                 )
         if candidates[b, i, i]:
             px, py, pz = previous[0], previous[1], previous[2]

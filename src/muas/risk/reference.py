@@ -52,6 +52,13 @@ def _time_columns(start: int, settings: TdcSettings) -> NDArray[np.int64]:
     return result
 
 
+def _two_columns(sigma: FloatArray, scale: float) -> FloatArray:
+    """σ (P, N+1) or (P, N+1, 2) as (P, N+1, 2): horizontal, and the second one times ``scale``."""
+    both = sigma if sigma.ndim == 3 else np.stack([sigma, sigma], axis=-1)
+    result: FloatArray = both * np.array([1.0, scale])
+    return result
+
+
 def _disk_errors(
     path: FloatArray,
     sigma: FloatArray,
@@ -62,7 +69,9 @@ def _disk_errors(
 ) -> FloatArray:
     """Uniform-disk position errors (P, T, N+1, 3) of radius scale·σ across the local path.
 
-    ``uniforms`` (2, P, T, N+1): the draws to use (ρ, φ); ``None``: draw them from ``rng``.
+    ``sigma`` (P, N+1) per axis, or (P, N+1, 2): the semi-axes' σ along the disc's
+    horizontal and its second direction (an elliptical disc). ``uniforms`` (2, P, T,
+    N+1): the draws to use (ρ, φ); ``None``: draw them from ``rng``.
     """
     tangent = np.gradient(path, axis=1)
     norm = np.linalg.norm(tangent, axis=-1, keepdims=True)
@@ -70,14 +79,15 @@ def _disk_errors(
     basis = orthonormal_basis(tangent)  # (P, N+1, 2, 3)
     shape = (path.shape[0], trials, path.shape[1])
     if uniforms is None:
-        rho = scale * sigma[:, None] * np.sqrt(rng.random(shape))
+        rho = np.sqrt(rng.random(shape))
         phi = 2 * np.pi * rng.random(shape)
     else:
-        rho = scale * sigma[:, None] * np.sqrt(uniforms[0])
+        rho = np.sqrt(uniforms[0])
         phi = 2 * np.pi * uniforms[1]
-    errors: FloatArray = (rho * np.cos(phi))[..., None] * basis[:, None, :, 0] + (
-        rho * np.sin(phi)
-    )[..., None] * basis[:, None, :, 1]
+    first, second = (sigma[..., 0], sigma[..., 1]) if sigma.ndim == 3 else (sigma, sigma)
+    errors: FloatArray = (scale * first[:, None] * rho * np.cos(phi))[..., None] * basis[
+        :, None, :, 0
+    ] + (scale * second[:, None] * rho * np.sin(phi))[..., None] * basis[:, None, :, 1]
     return errors
 
 
@@ -123,24 +133,28 @@ class GaussianReference:
         for start in range(s.joint_steps):
             mean_a, mean_b = _at_levels(path_a, start, s), _at_levels(path_b, start, s)
             sigma_a, sigma_b = _at_levels(rmse_a, start, s), _at_levels(rmse_b, start, s)
+            # (horizontal, vertical) per level, the second scaled as the cones' discs are.
+            sigma_a, sigma_b = (
+                _two_columns(v, s.vertical_spread_scale) for v in (sigma_a, sigma_b)
+            )
             offset = mean_a - mean_b  # (P, N+1, 3)
             columns = _time_columns(start, s)
             if self.distribution == "gaussian":
                 # The difference of two independent Gaussians is Gaussian.
-                sigma = np.sqrt(sigma_a**2 + sigma_b**2)
+                sigma = np.sqrt(sigma_a**2 + sigma_b**2)  # (P, N+1, 2)
+                per_axis = sigma[..., [0, 0, 1]]  # x, y horizontal; z vertical
                 if event:
                     draws = shared[:, :, columns]
                 else:
                     draws = rng.standard_normal((n_pairs, s.trials, s.levels + 1, 3))
-                noise = sigma[:, None, :, None] * draws
+                noise = per_axis[:, None] * draws
             else:
                 own = shared[:2, ..., columns] if event else None
                 other = shared[2:, ..., columns] if event else None
                 noise = _disk_errors(
                     mean_a, sigma_a, s.trials, s.radius_scale, rng, own
                 ) - _disk_errors(mean_b, sigma_b, s.trials, s.radius_scale, rng, other)
-            # The cones' flattened discs, then the ellipsoidal volume as a sphere.
-            separation = offset[:, None] + noise * np.array([1.0, 1.0, s.vertical_spread_scale])
+            separation = offset[:, None] + noise
             if s.vertical_stretch is not None:
                 separation = separation * np.array([1.0, 1.0, s.vertical_stretch])
             # Closest approach along the straight segments between sampled times.

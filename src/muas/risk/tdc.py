@@ -84,12 +84,14 @@ class TdcSettings:
     middle and at the top and bottom). Computed exactly by stretching the vertical
     axis by D_s / this, where the volume is a sphere of radius D_s."""
     vertical_spread_scale: float = 1.0
-    """The cones' vertical extent relative to their horizontal one: every disc point's
-    vertical offset from the axis times this (1: the paper's round discs). Forecast
-    errors of aircraft are mostly horizontal (encounter-model traffic, per axis:
-    vertical 12 m against horizontal 45 m at 10 s for ``blend``), and a flat
-    conflict volume (``vertical_separation_m``) makes the vertical spread count
-    D_s / that many times over."""
+    """The discs' second semi-axis (the one out of the horizontal plane: vertical for a
+    level cone) times this: relative to the horizontal one where the forecast's spread
+    is one per-axis RMSE, or to the forecast's own vertical RMSE where it has one (1:
+    the paper's round discs, or the vertical spread as given). Forecast errors of
+    aircraft are mostly horizontal (encounter-model traffic, per axis: vertical 12 m
+    against horizontal 45 m at 10 s for ``blend``), and a flat conflict volume
+    (``vertical_separation_m``) makes the vertical spread count D_s / that many times
+    over."""
     alert_threshold: float = 0.1
     """Alert when P_total exceeds this (paper: 0.1)."""
     radius_scale: float = 2.0
@@ -133,11 +135,6 @@ class TdcSettings:
         return self.separation_m / self.vertical_separation_m
 
     @property
-    def anisotropic(self) -> bool:
-        """Whether the cones' discs are not round in the frame the conflict is checked in."""
-        return self.vertical_stretch is not None or self.vertical_spread_scale != 1.0
-
-    @property
     def steps_needed(self) -> int:
         """Forecast steps the joint estimate needs: k − 1 + Tc."""
         return self.joint_steps - 1 + self.cone_steps
@@ -154,9 +151,18 @@ class Cones:
     length: FloatArray
     """(...,) metres."""
     radius: FloatArray
-    """(..., N) radius at each level t_i = i·L/N, metres."""
+    """(..., N) radius at each level t_i = i·L/N, metres (along the first basis vector,
+    horizontal)."""
     basis: FloatArray
     """(..., 2, 3): two unit vectors orthogonal to the axis and to each other."""
+    radius_2: FloatArray | None = None
+    """(..., N) the discs' semi-axis along the second basis vector (out of the horizontal
+    plane), metres; None: ``radius`` (round discs)."""
+
+    @property
+    def second_radius(self) -> FloatArray:
+        """The semi-axis along the second basis vector, (..., N)."""
+        return self.radius if self.radius_2 is None else self.radius_2
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -181,18 +187,6 @@ def orthonormal_basis(axis: FloatArray) -> FloatArray:
     return np.stack([first, _cross(axis, first)], axis=-2)
 
 
-def flatten_discs(cones: Cones, factor: float) -> Cones:
-    """The cones with every disc point's vertical offset from the axis times ``factor``
-    (the basis vectors' vertical components scaled; centres unchanged)."""
-    return Cones(
-        cones.vertex,
-        cones.axis,
-        cones.length,
-        cones.radius,
-        cones.basis * np.array([1.0, 1.0, factor]),
-    )
-
-
 def stretch_vertical(cones: Cones, factor: float) -> Cones:
     """The cones with every vertical coordinate multiplied by ``factor``.
 
@@ -206,22 +200,24 @@ def stretch_vertical(cones: Cones, factor: float) -> Cones:
     d = cones.axis * cones.length[..., None] * scale
     length = np.linalg.norm(d, axis=-1)
     axis = np.where(length[..., None] > 1e-9, d / np.maximum(length, 1e-12)[..., None], [1.0, 0, 0])
-    return Cones(vertex, axis, length, cones.radius, cones.basis * scale)
+    return Cones(vertex, axis, length, cones.radius, cones.basis * scale, cones.radius_2)
 
 
 def reach(cones: Cones, settings: TdcSettings) -> FloatArray:
     """(..., N): how far a disc point of each level can lie from the level's centre.
 
-    The radius, times the largest stretch of the disc's basis where the vertical
-    axis is stretched (:func:`stretch_vertical`): the bound that the certain and
-    impossible shortcuts need to stay exact."""
-    if not settings.anisotropic:
+    The radius for round discs of an orthonormal basis; else the largest singular value
+    of the level's [r₁·e₁, r₂·e₂] (elliptical discs, or a basis stretched by
+    :func:`stretch_vertical`): the bound that the certain and impossible shortcuts need
+    to stay exact."""
+    if cones.radius_2 is None and settings.vertical_stretch is None:
         return cones.radius
-    e1, e2 = cones.basis[..., 0, :], cones.basis[..., 1, :]
-    a, b, c = np.sum(e1 * e1, -1), np.sum(e1 * e2, -1), np.sum(e2 * e2, -1)
-    # The largest singular value of the 2 × 3 basis: √ of its Gram matrix's larger eigenvalue.
-    largest = np.sqrt((a + c) / 2 + np.sqrt(((a - c) / 2) ** 2 + b**2))
-    result: FloatArray = cones.radius * largest[..., None]
+    e1, e2 = cones.basis[..., None, 0, :], cones.basis[..., None, 1, :]  # (..., 1, 3)
+    r1, r2 = cones.radius[..., None], cones.second_radius[..., None]  # (..., N, 1)
+    u, v = r1 * e1, r2 * e2  # (..., N, 3)
+    a, b, c = np.sum(u * u, -1), np.sum(u * v, -1), np.sum(v * v, -1)
+    # √ of the larger eigenvalue of the 2 × 2 Gram matrix [[a, b], [b, c]].
+    result: FloatArray = np.sqrt((a + c) / 2 + np.sqrt(((a - c) / 2) ** 2 + b**2))
     return result
 
 
@@ -232,9 +228,10 @@ def build_cones(
 
     Args:
         path: (..., S, 3): position now (index 0) and at each forecast step.
-        rmse: (..., S): per-axis RMSE at each index (0 now).
+        rmse: (..., S): per-axis RMSE at each index (0 now); or (..., S, 2): the
+            horizontal per-axis RMSE and the vertical one (elliptical discs).
         start: start index of each cone (the vertex), scalar or (...,).
-        settings: Tc, N and the radius scale.
+        settings: Tc, N, the radius scale and the vertical spread scale.
 
     Returns:
         Cones with vertex ``path[start]`` and axis toward ``path[start + Tc]``.
@@ -257,10 +254,19 @@ def build_cones(
     lower = np.floor(at).astype(int)
     upper = np.minimum(lower + 1, steps - 1)
     weight = at - lower
-    below = np.take_along_axis(rmse, lower, axis=-1)
-    above = np.take_along_axis(rmse, upper, axis=-1)
-    radius = settings.radius_scale * ((1 - weight) * below + weight * above)
-    return Cones(vertex, axis, length, radius, orthonormal_basis(axis))
+
+    def at_levels(values: FloatArray) -> FloatArray:
+        below = np.take_along_axis(values, lower, axis=-1)
+        above = np.take_along_axis(values, upper, axis=-1)
+        result: FloatArray = settings.radius_scale * ((1 - weight) * below + weight * above)
+        return result
+
+    anisotropic = rmse.ndim == path.ndim
+    radius = at_levels(rmse[..., 0] if anisotropic else rmse)
+    radius_2 = at_levels(rmse[..., 1]) if anisotropic else None
+    if settings.vertical_spread_scale != 1.0:
+        radius_2 = (radius if radius_2 is None else radius_2) * settings.vertical_spread_scale
+    return Cones(vertex, axis, length, radius, orthonormal_basis(axis), radius_2)
 
 
 def sample_cones(cones: Cones, trials: int, rng: np.random.Generator) -> FloatArray:
@@ -268,13 +274,14 @@ def sample_cones(cones: Cones, trials: int, rng: np.random.Generator) -> FloatAr
     shape = (*cones.length.shape, trials, cones.radius.shape[-1])
     xi1 = rng.random(shape)
     xi2 = rng.random(shape)
-    rho = cones.radius[..., None, :] * np.sqrt(xi1)
+    rho = np.sqrt(xi1)
     phi = 2.0 * np.pi * xi2
     centre = level_centres(cones)[..., None, :, :]  # (..., 1, N, 3)
     e1 = cones.basis[..., None, None, 0, :]
     e2 = cones.basis[..., None, None, 1, :]
+    r1, r2 = cones.radius[..., None, :], cones.second_radius[..., None, :]
     points: FloatArray = (
-        centre + (rho * np.cos(phi))[..., None] * e1 + (rho * np.sin(phi))[..., None] * e2
+        centre + (r1 * rho * np.cos(phi))[..., None] * e1 + (r2 * rho * np.sin(phi))[..., None] * e2
     )
     return points
 
@@ -421,7 +428,8 @@ def _arrays(cones: Cones) -> tuple[FloatArray, FloatArray, FloatArray, FloatArra
     def c(values: FloatArray) -> FloatArray:
         return np.ascontiguousarray(values, dtype=np.float64)
 
-    return c(cones.vertex), c(cones.axis), c(cones.length), c(cones.radius), c(cones.basis)
+    radius = np.stack([cones.radius, cones.second_radius], axis=-1)  # (B, N, 2)
+    return c(cones.vertex), c(cones.axis), c(cones.length), c(radius), c(cones.basis)
 
 
 def _per_start(values: FloatArray, starts: int) -> FloatArray:
@@ -437,6 +445,7 @@ def _select(cones: Cones, mask: NDArray[np.bool_]) -> Cones:
         cones.length[mask],
         cones.radius[mask],
         cones.basis[mask],
+        None if cones.radius_2 is None else cones.radius_2[mask],
     )
 
 
@@ -458,7 +467,8 @@ class TdcEstimator:
         rmse_b: FloatArray,
         rng: np.random.Generator,
     ) -> RiskEstimate:
-        """Risk for pairs: paths (P, S, 3) now + forecast steps, RMSE (P, S); S ≥ k + Tc."""
+        """Risk for pairs: paths (P, S, 3) now + forecast steps, RMSE (P, S) or (P, S, 2)
+        (horizontal, vertical); S ≥ k + Tc."""
         s = self.settings
         path_a, rmse_a, path_b, rmse_b = check_pair(path_a, rmse_a, path_b, rmse_b)
         k, n_pairs = s.joint_steps, path_a.shape[0]
@@ -484,8 +494,6 @@ class TdcEstimator:
             np.concatenate([grid, grid]),
             s,
         )
-        if s.vertical_spread_scale != 1.0:
-            both = flatten_discs(both, s.vertical_spread_scale)
         if s.vertical_stretch is not None:
             both = stretch_vertical(both, s.vertical_stretch)
         own_rows = np.repeat(np.arange(2 * n_pairs) < n_pairs, k).reshape(2 * n_pairs, k)
