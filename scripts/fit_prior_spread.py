@@ -11,7 +11,9 @@ altitude layer as the model draws it), ``--tracks`` 300 s tracks per model at th
 default window (L = 10, H = 20 at 1 s), every window (stride 1), with N(0, σ²)
 noise on each history, σ uniform in [0, 10] m (the tracker's error; the residual
 feature measures it). The seed is not one a campaign uses for its intruders.
-Writes src/muas/prediction/prior_spread.json.
+Each predictor gets a spread per axis over all three (``spread``: the ``per-window``
+spread) and its horizontal and vertical spreads apart (``spread_horizontal``,
+``spread_vertical``: ``per-window-hv``). Writes src/muas/prediction/prior_spread.json.
 """
 
 from __future__ import annotations
@@ -56,9 +58,14 @@ def main() -> None:
     sigma = rng.uniform(0.0, NOISE_M, (len(windows), 1, 1))
     history = windows.history + rng.normal(size=windows.history.shape) * sigma
     spreads = {}
+    by_axes: dict[str, dict[str, object]] = {"horizontal": {}, "vertical": {}}
     for predictor in (ConstantVelocity(), ConstantTurnRate(), BlendedTurn(), KalmanPredictor()):
         predicted = predictor.forecast(history).mean
         spreads[predictor.name] = fit_spread(history, windows.future, predicted).to_dict()
+        for axes in ("horizontal", "vertical"):
+            by_axes[axes][predictor.name] = fit_spread(
+                history, windows.future, predicted, axes=axes
+            ).to_dict()
         print(predictor.name, "fitted on", len(windows), "windows")
     document = {
         "about": (
@@ -74,6 +81,8 @@ def main() -> None:
         "history_noise_m": [0.0, NOISE_M],
         "window": {"history": window.history, "horizon": window.horizon, "step_s": window.step_s},
         "spread": spreads,
+        "spread_horizontal": by_axes["horizontal"],
+        "spread_vertical": by_axes["vertical"],
     }
     OUT.write_text(json.dumps(document, indent=1) + "\n")
     print("wrote", OUT)

@@ -270,7 +270,10 @@ def test_simulate_refuses_bad_sensor_and_fault_options(
         (["--noise", "0.5,abc"], "--noise must be comma-separated numbers"),
         (["--methods", "mpc:lstm"], "needs --model-dir"),
         (["--encounters", "0"], "--encounters must be >= 1"),
-        (["--spread", "wide"], "unknown spread 'wide' (choose from averaged, per-window)"),
+        (
+            ["--spread", "wide"],
+            "unknown spread 'wide' (choose from averaged, per-window, per-window-hv)",
+        ),
     ],
 )
 def test_campaign_refuses_bad_options(tmp_path: Path, args: list[str], message: str) -> None:

@@ -140,3 +140,42 @@ def test_per_window_prior_is_narrow_on_straight_flight_and_wide_in_a_turn() -> N
     np.testing.assert_allclose(averaged[0], PRIOR_RMSE_M["ctr"])
     with pytest.raises(MuasInputError, match="unknown spread 'wide'"):
         physical_predictor("ctr", "wide")  # type: ignore[arg-type]
+
+
+def test_horizontal_and_vertical_spreads_fitted_apart_follow_each_axis() -> None:
+    # Futures whose vertical error is a quarter of the horizontal one: the two fits give
+    # each its own 95 % interval, where one per-axis spread is too wide vertically.
+    rng = np.random.default_rng(3)
+    val_history, val_future, _ = _world(4000, rng)
+    test_history, test_future, _ = _world(4000, rng)
+    cv = ConstantVelocity()
+    flat = np.array([1.0, 1.0, 0.25])
+    base_val, base_test = cv.forecast(val_history).mean, cv.forecast(test_history).mean
+    val_future = base_val + (val_future - base_val) * flat
+    test_future = base_test + (test_future - base_test) * flat
+    horizontal = fit_spread(val_history, val_future, base_val, axes="horizontal")
+    vertical = fit_spread(val_history, val_future, base_val, axes="vertical")
+    forecast = WithSpread(cv, horizontal, vertical).forecast(test_history)
+    assert forecast.vertical_rmse is not None
+    error = np.abs(forecast.mean - test_future)
+    inside_h = float((error[..., :2] <= Z95 * forecast.rmse[..., None]).mean())
+    inside_v = float((error[..., 2] <= Z95 * forecast.vertical_rmse).mean())
+    assert 0.94 <= inside_h <= 0.96
+    assert 0.94 <= inside_v <= 0.96
+    ratio = float(np.median(forecast.vertical_rmse / forecast.rmse))
+    assert 0.2 < ratio < 0.3
+    with pytest.raises(ValueError, match="unknown spread axes"):
+        fit_spread(val_history, val_future, base_val, axes="up")  # type: ignore[arg-type]
+
+
+def test_the_hv_prior_gives_a_vertical_spread_below_the_horizontal_one() -> None:
+    t = np.arange(10, dtype=float)
+    straight = np.column_stack([50 * t, 0 * t, 300 + 0 * t])
+    forecast = physical_predictor("blend", "per-window-hv").forecast(straight[None])
+    assert forecast.vertical_rmse is not None
+    assert forecast.vertical_rmse.shape == forecast.rmse.shape == (1, 20)
+    assert np.all(forecast.vertical_rmse[0, 5:] < forecast.rmse[0, 5:])
+    # The horizontal spread is the horizontal one: at least the all-axes one at 20 s.
+    all_axes = physical_predictor("blend", "per-window").forecast(straight[None]).rmse
+    assert forecast.rmse[0, -1] > all_axes[0, -1]
+    assert physical_predictor("blend", "per-window").forecast(straight[None]).vertical_rmse is None

@@ -215,6 +215,11 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
     # The per-window spread is another experiment; the averaged default leaves the
     # fingerprint as earlier versions wrote it (their folders still resume).
     assert "prior_spread" not in fingerprint["simulation"]
+    # So do the sphere and the round discs of the paper's conflict volume.
+    assert "risk_mpc_vertical_separation_m" not in fingerprint["simulation"]
+    assert "vertical_spread_scale" not in fingerprint["simulation"]["monitor"]["tdc"]
+    flat = replace(SIMULATION, risk_mpc_vertical_separation_m=30.48)
+    assert _settings(simulation=flat).fingerprint() != _settings().fingerprint()
     per_window = replace(SIMULATION, prior_spread="per-window")
     assert _settings(simulation=per_window).fingerprint()["simulation"]["prior_spread"] == (
         "per-window"

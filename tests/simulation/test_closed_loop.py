@@ -25,10 +25,11 @@ from muas.simulation import (
 CTR = physical_predictor("ctr")
 
 
-def head_on(miss_m: float = 2.0, duration_s: float = 40.0) -> Encounter:
+def head_on(miss_m: float = 2.0, duration_s: float = 40.0, vertical_m: float = 0.0) -> Encounter:
     steps = round(duration_s / 0.1)
     t = np.arange(steps + 1) * 0.1
-    intruder = np.array([1500.0, miss_m, 300.0]) + t[:, None] * np.array([-50.0, 0.0, 0.0])
+    start = np.array([1500.0, miss_m, 300.0 + vertical_m])
+    intruder = start + t[:, None] * np.array([-50.0, 0.0, 0.0])
     return Encounter(
         "head-on", np.array([0.0, 0.0, 300.0]), np.array([20.0, 0.0, 0.0]), intruder, 0.1
     )
@@ -252,6 +253,28 @@ def test_risk_mpc_can_assess_the_separation_its_plan_keeps() -> None:
     assert wide["max_collision_prob"] > default["max_collision_prob"] + 0.3
     assert np.isfinite(wide["alert_time_s"])
     assert wide["min_separation_h_m"] > default["min_separation_h_m"]
+
+
+def test_risk_mpc_asked_about_the_nmac_volume_sees_a_pass_abeam_not_one_above() -> None:
+    # The NMAC volume (152.4 m across, ±30.48 m high) with each forecast's own horizontal
+    # and vertical spreads: a head-on pass 100 m abeam at the same height alerts and is
+    # avoided; the same pass 60 m above the UAV raises nothing, where the sphere of
+    # radius 152.4 m sees a conflict.
+    from muas.simulation.wiring import SimulationSettings
+
+    method = parse_method("risk-mpc:blend")
+    predictor = physical_predictor("blend", "per-window-hv")
+    nmac = SimulationSettings(risk_mpc_separation_m=152.4, risk_mpc_vertical_separation_m=30.48)
+    sphere = SimulationSettings(risk_mpc_separation_m=152.4)
+    abeam = simulate(head_on(miss_m=100.0), method, predictor, 1.0, 0, nmac).metrics
+    assert np.isfinite(abeam["alert_time_s"])
+    assert abeam["min_separation_h_m"] > 152.4
+    above = head_on(miss_m=100.0, vertical_m=60.0)
+    quiet = simulate(above, method, predictor, 1.0, 0, nmac).metrics
+    assert quiet["alert_time_s"] is None
+    assert quiet["max_deviation_m"] < 5.0
+    loud = simulate(above, method, predictor, 1.0, 0, sphere).metrics
+    assert np.isfinite(loud["alert_time_s"])
 
 
 def test_only_risk_mpc_takes_the_near_term_and_the_immediate_alert() -> None:

@@ -69,8 +69,9 @@ _SPREAD_OPTION = click.option(
     default="averaged",
     show_default=True,
     help="Spread of an in-loop physical predictor: averaged (the prior RMSE(t) of "
-    "generated GA maneuvers) or per-window (each forecast's own, fitted on "
-    "encounter-model traffic).",
+    "generated GA maneuvers), per-window (each forecast's own, fitted on "
+    "encounter-model traffic) or per-window-hv (its own horizontal and vertical "
+    "spreads; physical predictors only).",
 )
 """``--spread``, shared by ``simulate`` and ``campaign``."""
 
@@ -470,12 +471,12 @@ def campaign(
     )
     if model_dir is not None:
         bundle = load_bundle(model_dir)  # a bad --model-dir fails now, with its message
-        if simulation.prior_spread == "per-window":
+        if simulation.prior_spread != "averaged":
             # Every run would fail on a directory without per-window spreads: say it once.
             for name in method_list:
                 learned = resolve_method(parse_method(name), model_dir).predictor
                 if learned is not None and is_learned(learned) and learned in bundle.predictors:
-                    bundle.predictor(learned, "per-window")
+                    bundle.predictor(learned, simulation.prior_spread)
     if training_data is not None and model_dir is None:
         raise MuasInputError("--training-data is checked against --model-dir; give both")
     dataset = None

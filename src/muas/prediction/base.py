@@ -38,6 +38,10 @@ class Forecast:
     """Shape (H, len(interval_levels)): the per-axis interval at level p and step t is
     ±interval_z[t, p]·rmse (a spread model's quantiles of its standardised validation
     errors, which are heavier-tailed than a Gaussian's); None: Gaussian multipliers."""
+    vertical_rmse: FloatArray | None = None
+    """Shape (n, H): expected vertical RMS error at each step, metres, where the predictor
+    gives one apart (``rmse`` is then the horizontal per-axis one); None: ``rmse`` for
+    every axis."""
 
     def half_width(self, level: float) -> FloatArray:
         """Half-width (n, H) of the per-axis central interval at ``level`` (in (0, 1)), m."""

@@ -143,8 +143,14 @@ class ModelBundle:
         """
         if name not in self.predictors:
             raise MuasInputError(f"no {name!r} model (there are {', '.join(self.predictors)})")
-        if check_spread_kind(spread) == "averaged":
+        kind = check_spread_kind(spread)
+        if kind == "averaged":
             return self.predictors[name]
+        if kind == "per-window-hv":
+            raise MuasInputError(
+                "the per-window-hv spread is the physical predictors' prior only; a model "
+                "directory's predictors have per-window or averaged spreads"
+            )
         if name not in self.spreads:
             raise MuasInputError(
                 f"the {name!r} model has no per-window spread (its validation split was too "

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from functools import cache
 from importlib import resources
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -22,11 +22,14 @@ from muas.prediction.base import Predictor
 from muas.prediction.calibration import Calibrated
 from muas.prediction.ekf import KalmanPredictor
 from muas.prediction.kinematic import BlendedTurn, ConstantTurnRate, ConstantVelocity
-from muas.prediction.spread import SpreadModel, WithSpread
+from muas.prediction.spread import SpreadAxes, SpreadModel, WithSpread
 
-SpreadKind = Literal["averaged", "per-window"]
+SpreadKind = Literal["averaged", "per-window", "per-window-hv"]
 """How a predictor's forecast spread is made: one RMSE(t) averaged over validation
-windows, or each window's own (:mod:`muas.prediction.spread`)."""
+windows, each window's own (:mod:`muas.prediction.spread`), or each window's own
+horizontal and vertical spreads apart (``per-window-hv``, the physical predictors'
+priors only: aircraft errors are mostly horizontal, vertical 12 m against 45 m per
+axis at 10 s for ``blend`` on encounter-model traffic)."""
 SPREAD_KINDS: tuple[str, ...] = get_args(SpreadKind)
 
 PRIOR_RMSE_M: dict[str, tuple[float, ...]] = {
@@ -123,14 +126,21 @@ PRIOR_RMSE_M: dict[str, tuple[float, ...]] = {
 
 
 @cache
-def prior_spread(name: str) -> SpreadModel:
-    """The per-window spread prior of ``cv``, ``ctr`` or ``ekf`` (``prior_spread.json``,
-    fitted by scripts/fit_prior_spread.py on traffic sampled from the three shipped
-    MIT LL encounter models; read once per process)."""
-    document = json.loads(
+def _prior_document() -> dict[str, Any]:
+    document: dict[str, Any] = json.loads(
         resources.files("muas.prediction").joinpath("prior_spread.json").read_text()
     )
-    return SpreadModel.from_dict(document["spread"][name])
+    return document
+
+
+@cache
+def prior_spread(name: str, axes: SpreadAxes = "all") -> SpreadModel:
+    """The per-window spread prior of ``cv``, ``ctr``, ``blend`` or ``ekf``
+    (``prior_spread.json``, fitted by scripts/fit_prior_spread.py on traffic sampled from
+    the three shipped MIT LL encounter models; read once per process): per axis over all
+    three (``all``), or the horizontal or vertical one."""
+    key = "spread" if axes == "all" else f"spread_{axes}"
+    return SpreadModel.from_dict(_prior_document()[key][name])
 
 
 def check_spread_kind(kind: str) -> SpreadKind:
@@ -144,7 +154,8 @@ def physical_predictor(name: str, spread: SpreadKind = "averaged") -> Predictor:
     """``cv``, ``ctr``, ``blend`` or ``ekf`` on the default window, with its prior spread.
 
     ``averaged``: the prior RMSE(t) above (generated maneuvering GA traffic);
-    ``per-window``: each forecast's own spread from :func:`prior_spread`.
+    ``per-window``: each forecast's own spread from :func:`prior_spread`;
+    ``per-window-hv``: its own horizontal and vertical spreads.
     """
     makers = {
         "cv": ConstantVelocity,
@@ -155,6 +166,11 @@ def physical_predictor(name: str, spread: SpreadKind = "averaged") -> Predictor:
     if name not in makers:
         raise MuasInputError(f"unknown physical predictor {name!r} ({', '.join(makers)})")
     averaged = Calibrated(makers[name](), np.asarray(PRIOR_RMSE_M[name]))
-    if check_spread_kind(spread) == "averaged":
+    kind = check_spread_kind(spread)
+    if kind == "averaged":
         return averaged
+    if kind == "per-window-hv":
+        return WithSpread(
+            averaged, prior_spread(name, "horizontal"), prior_spread(name, "vertical")
+        )
     return WithSpread(averaged, prior_spread(name))

@@ -240,11 +240,19 @@ def _fit_log_linear(
     return theta
 
 
+SpreadAxes = Literal["all", "horizontal", "vertical"]
+"""Which error components a spread model is fitted to: every axis (one per-axis spread),
+the two horizontal ones, or the vertical one."""
+
+_AXES: dict[str, slice] = {"all": slice(0, 3), "horizontal": slice(0, 2), "vertical": slice(2, 3)}
+
+
 def fit_spread(
     history: FloatArray,
     future: FloatArray,
     predicted: FloatArray,
     target: SpreadTarget = "coverage",
+    axes: SpreadAxes = "all",
 ) -> SpreadModel:
     """Fit a :class:`SpreadModel` to a predictor's errors on validation windows.
 
@@ -254,6 +262,8 @@ def fit_spread(
         predicted: (n, H, 3) the predictor's forecasts of ``future``.
         target: ``rms`` maximises the Gaussian likelihood; ``coverage`` then rescales
             each step so that ±1.96 spread holds 95 % of the per-axis errors.
+        axes: the error components fitted (``all``; ``horizontal`` and ``vertical`` for
+            a forecast that gives the two apart, :attr:`Forecast.vertical_rmse`).
 
     Raises:
         ValueError: fewer windows than 10 per regressor, or mismatched shapes.
@@ -262,6 +272,9 @@ def fit_spread(
     error = np.asarray(predicted, dtype=float) - np.asarray(future, dtype=float)
     if error.ndim != 3 or error.shape[0] != regressors.shape[0]:
         raise ValueError(f"errors of shape {error.shape} do not match {len(regressors)} histories")
+    if axes not in _AXES:
+        raise ValueError(f"unknown spread axes {axes!r} ({', '.join(_AXES)})")
+    error = error[..., _AXES[axes]]
     needed = 10 * regressors.shape[1]
     if len(regressors) < needed:
         raise ValueError(
@@ -296,22 +309,30 @@ def _standardised_quantiles(
 
 @dataclass(frozen=True)
 class WithSpread(Wrapper):
-    """``inner``'s forecasts with the per-window spread of ``model`` as their ``rmse``."""
+    """``inner``'s forecasts with the per-window spread of ``model`` as their ``rmse``, and
+    of ``vertical`` (where given) as their ``vertical_rmse`` (``model`` is then the
+    horizontal one)."""
 
     inner: Predictor
     model: SpreadModel
+    vertical: SpreadModel | None = None
 
     def forecast(self, history: FloatArray) -> Forecast:
         raw = self.inner.forecast(history)  # checks the history, and raises on a bad one
         windows = np.asarray(history, dtype=float)
         windows = (windows[None] if windows.ndim == 2 else windows)[:, -self.inner.history :]
-        rmse = self.model.spread(windows)[:, : raw.rmse.shape[1]]
+        steps = raw.rmse.shape[1]
+        rmse = self.model.spread(windows)[:, :steps]
+        vertical = None if self.vertical is None else self.vertical.spread(windows)[:, :steps]
         if self.model.interval_z is None:
-            return Forecast(mean=raw.mean, rmse=rmse, covariance=raw.covariance)
+            return Forecast(
+                mean=raw.mean, rmse=rmse, covariance=raw.covariance, vertical_rmse=vertical
+            )
         return Forecast(
             mean=raw.mean,
             rmse=rmse,
             covariance=raw.covariance,
             interval_levels=INTERVAL_LEVELS,
-            interval_z=self.model.interval_z[: raw.rmse.shape[1]],
+            interval_z=self.model.interval_z[:steps],
+            vertical_rmse=vertical,
         )

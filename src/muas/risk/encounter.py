@@ -53,9 +53,13 @@ def _track(table: TrajectoryTable, traj_id: str, step_s: float) -> tuple[FloatAr
 
 
 def path_from_forecast(history: FloatArray, forecast: Forecast) -> tuple[FloatArray, FloatArray]:
-    """Paths (n, H+1, 3) starting at the last history sample, with RMSE (n, H+1) (0 now)."""
+    """Paths (n, H+1, 3) starting at the last history sample, with RMSE (n, H+1) (0 now),
+    or (n, H+1, 2) horizontal and vertical where the forecast gives a vertical spread."""
     path = np.concatenate([history[:, -1:], forecast.mean], axis=1)
-    rmse = np.concatenate([np.zeros((len(history), 1)), forecast.rmse], axis=1)
+    spread = forecast.rmse
+    if forecast.vertical_rmse is not None:
+        spread = np.stack([forecast.rmse, forecast.vertical_rmse], axis=-1)
+    rmse = np.concatenate([np.zeros((len(history), 1, *spread.shape[2:])), spread], axis=1)
     return path, rmse
 
 

@@ -300,7 +300,8 @@ class SafetyMonitor:
         self._alert = self.alerting.update(estimate)
         self._forecast_t = t
         self._forecast_path = path[1]
-        self._forecast_rmse = rmse[1]
+        # The planner's margin: the intruder's (horizontal, where the spread has two).
+        self._forecast_rmse = rmse[1] if rmse.ndim == 2 else rmse[1, :, 0]
         return True
 
     def _near_term(self, path: FloatArray) -> FloatArray:

@@ -545,7 +545,7 @@ class AirspaceRun:
             path, turn_extrapolations(states, times), self.predictor.step_s, s.near_term_s
         )
         path = path.reshape(len(ready), 2, *path.shape[1:])
-        rmse = rmse.reshape(len(ready), 2, -1)
+        rmse = rmse.reshape(len(ready), 2, *rmse.shape[1:])
         apart = self.estimator.impossible(path[:, 0], rmse[:, 0], path[:, 1], rmse[:, 1])
         p_total = np.zeros(len(ready))
         possible = np.flatnonzero(~apart)  # every pair that can conflict: the plan's intruders
@@ -708,7 +708,7 @@ class AirspaceRun:
                 side = rule_side
             if miss >= s.risk_mpc.keep_side_m:
                 side = offset / miss  # already passing clear: widen the miss on its side
-            spread = rmse[r, 1, 1:]
+            spread = rmse[r, 1, 1:] if rmse.ndim == 3 else rmse[r, 1, 1:, 0]
             margin = np.clip(self._z * spread, s.risk_mpc.min_margin_m, s.risk_mpc.max_margin_m)
             separation = max(s.risk_mpc.plan_separation_m, 0.0) + margin
             chosen.append((float(gap.min()), intruder, side, separation))

@@ -141,6 +141,17 @@ class CampaignSettings:
             data["simulation"].pop("prior_spread")
         if data["simulation"].get("risk_mpc_separation_m", 0) is None:
             data["simulation"].pop("risk_mpc_separation_m")
+        # The conflict volume's height and the discs' vertical scale, at the paper's sphere
+        # and round discs (added later; folders flown before them still resume).
+        if data["simulation"].get("risk_mpc_vertical_separation_m", 0) is None:
+            data["simulation"].pop("risk_mpc_vertical_separation_m")
+        if data["simulation"].get("risk_mpc_vertical_spread_scale") == 1.0:
+            data["simulation"].pop("risk_mpc_vertical_spread_scale")
+        tdc = monitor.get("tdc", {})
+        if tdc.get("vertical_separation_m", 0) is None:
+            tdc.pop("vertical_separation_m")
+        if tdc.get("vertical_spread_scale") == 1.0:
+            tdc.pop("vertical_spread_scale")
         if isinstance(self.sensor, WhiteSensor) and monitor.get("sensor_error_in_risk"):
             monitor.pop("sensor_error_in_risk")  # no effect with the white sensor
         result: dict[str, Any] = json.loads(json.dumps(data, default=str))
