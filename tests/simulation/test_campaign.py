@@ -217,6 +217,7 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
     assert "prior_spread" not in fingerprint["simulation"]
     # So do the sphere and the round discs of the paper's conflict volume.
     assert "risk_mpc_vertical_separation_m" not in fingerprint["simulation"]
+    assert "risk_mpc_joint_steps" not in fingerprint["simulation"]
     assert "vertical_spread_scale" not in fingerprint["simulation"]["monitor"]["tdc"]
     flat = replace(SIMULATION, risk_mpc_vertical_separation_m=30.48)
     assert _settings(simulation=flat).fingerprint() != _settings().fingerprint()

@@ -277,6 +277,25 @@ def test_risk_mpc_asked_about_the_nmac_volume_sees_a_pass_abeam_not_one_above() 
     assert np.isfinite(loud["alert_time_s"])
 
 
+def test_nmac_alerting_changes_risk_mpc_only() -> None:
+    from muas.simulation.wiring import build_monitor, nmac_alerting
+
+    settings = nmac_alerting()
+    assert settings.prior_spread == "per-window-hv"
+    path = StraightPath(np.zeros(3), np.array([20.0, 0.0, 0.0]))
+    predictor = physical_predictor("blend", settings.prior_spread)
+    rng = np.random.default_rng(0)
+    risk = build_monitor(parse_method("risk-mpc"), predictor, DEFAULT, path, 1.0, rng, settings)
+    paper = build_monitor(parse_method("mpc"), predictor, DEFAULT, path, 1.0, rng, settings)
+    tdc = risk.settings.tdc
+    assert (tdc.separation_m, tdc.vertical_separation_m, tdc.joint_steps) == (152.4, 30.48, 6)
+    assert (paper.settings.tdc.separation_m, paper.settings.tdc.vertical_separation_m) == (
+        40.0,
+        None,
+    )
+    assert paper.settings.tdc.joint_steps == 10
+
+
 def test_only_risk_mpc_takes_the_near_term_and_the_immediate_alert() -> None:
     # The paper's methods keep the predictor's forecast and the plain threshold, so that
     # Table 3 stays the paper's reading; risk-mpc's monitor gets both of its settings.

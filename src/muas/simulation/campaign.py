@@ -145,6 +145,8 @@ class CampaignSettings:
         # and round discs (added later; folders flown before them still resume).
         if data["simulation"].get("risk_mpc_vertical_separation_m", 0) is None:
             data["simulation"].pop("risk_mpc_vertical_separation_m")
+        if data["simulation"].get("risk_mpc_joint_steps", 0) is None:
+            data["simulation"].pop("risk_mpc_joint_steps")
         if data["simulation"].get("risk_mpc_vertical_spread_scale") == 1.0:
             data["simulation"].pop("risk_mpc_vertical_spread_scale")
         tdc = monitor.get("tdc", {})

@@ -73,6 +73,9 @@ class SimulationSettings:
     """Vertical half-height of ``risk-mpc``'s conflict volume, m
     (``TdcSettings.vertical_separation_m``): ``None`` keeps the sphere of radius D_s;
     with D_s = 152.4 and 30.48 the alert asks about the NMAC volume itself."""
+    risk_mpc_joint_steps: int | None = None
+    """k of ``risk-mpc``'s P_total (the cones starting 0..k−1 steps ahead, so a look-ahead
+    of k − 1 + Tc steps): ``None`` keeps the monitor's (10: 19 s)."""
     risk_mpc_vertical_spread_scale: float = 1.0
     """``risk-mpc``'s cones' vertical extent relative to their horizontal one
     (``TdcSettings.vertical_spread_scale``; 1: round discs)."""
@@ -111,6 +114,8 @@ def build_monitor(
             tdc = replace(tdc, separation_m=settings.risk_mpc_separation_m)
         if settings.risk_mpc_vertical_separation_m is not None:
             tdc = replace(tdc, vertical_separation_m=settings.risk_mpc_vertical_separation_m)
+        if settings.risk_mpc_joint_steps is not None:
+            tdc = replace(tdc, joint_steps=settings.risk_mpc_joint_steps)
         if settings.risk_mpc_vertical_spread_scale != 1.0:
             tdc = replace(tdc, vertical_spread_scale=settings.risk_mpc_vertical_spread_scale)
         monitor_settings = replace(monitor_settings, tdc=tdc)
@@ -122,6 +127,31 @@ def build_monitor(
         controller = make_controller(method.controller, solver, model, settings.avoidance)
     return SafetyMonitor(
         model, path, predictor, controller, monitor_settings, rng, alerting=alerting
+    )
+
+
+NMAC_HORIZONTAL_M = 152.4
+"""The NMAC volume's radius: 500 ft."""
+NMAC_VERTICAL_M = 30.48
+"""The NMAC volume's half-height: 100 ft."""
+
+
+def nmac_alerting(settings: SimulationSettings | None = None) -> SimulationSettings:
+    """``settings`` with ``risk-mpc``'s alert asking about the NMAC volume itself.
+
+    The probability that the aircraft come within the NMAC volume (an ellipsoid 152.4 m
+    across and ±30.48 m high, inside the 500 ft × ±100 ft cylinder) in the next 15 s
+    (k = 6), with each forecast's own horizontal and vertical spreads
+    (``per-window-hv``), instead of the paper's 40 m sphere over 19 s with the averaged
+    prior RMSE(t). Measured against the default on the same encounters in
+    benchmarks/results/2026-12-21-nmac-alerting.md (docs/evaluation.md)."""
+    settings = settings or SimulationSettings()
+    return replace(
+        settings,
+        prior_spread="per-window-hv",
+        risk_mpc_separation_m=NMAC_HORIZONTAL_M,
+        risk_mpc_vertical_separation_m=NMAC_VERTICAL_M,
+        risk_mpc_joint_steps=6,
     )
 
 
