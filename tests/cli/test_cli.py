@@ -202,6 +202,20 @@ def test_simulate_writes_metrics_trajectory_and_figure(tmp_path: Path) -> None:
     assert (out / "avoidance.png").stat().st_size > 10_000
 
 
+def test_simulate_with_the_nmac_risk_volume_alerts_and_resolves_the_head_on(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "run"
+    result = muas(
+        "simulate", "--method", "risk-mpc:blend", "--risk-volume", "nmac", "--out", str(out)
+    )
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["success"] is True
+    assert metrics["alert_time_s"] is not None
+    assert metrics["min_separation_h_m"] > 152.4  # the plan keeps 160 m, past the NMAC radius
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
@@ -273,6 +287,10 @@ def test_simulate_refuses_bad_sensor_and_fault_options(
         (
             ["--spread", "wide"],
             "unknown spread 'wide' (choose from averaged, per-window, per-window-hv)",
+        ),
+        (
+            ["--risk-volume", "nmac", "--spread", "per-window"],
+            "--risk-volume nmac uses the per-window-hv spread; --spread per-window contradicts it",
         ),
     ],
 )

@@ -58,7 +58,7 @@ from muas.simulation.scenario_file import Scenario
 from muas.simulation.sensors import SENSOR_NAMES, sensor_from_name
 from muas.simulation.suites import check_suite_name, traffic_suite
 from muas.simulation.table3 import TABLE3_COLUMNS
-from muas.simulation.wiring import with_tdc
+from muas.simulation.wiring import nmac_alerting, with_tdc
 
 _CAMPAIGN = CampaignSettings()
 
@@ -74,6 +74,30 @@ _SPREAD_OPTION = click.option(
     "spreads; physical predictors only).",
 )
 """``--spread``, shared by ``simulate`` and ``campaign``."""
+
+_RISK_VOLUME_OPTION = click.option(
+    "--risk-volume",
+    type=click.Choice(["sphere", "nmac"]),
+    default="sphere",
+    show_default=True,
+    help="What risk-mpc's alert asks about: sphere (within D_s = 40 m over 19 s, with the "
+    "--spread given) or nmac (within the NMAC volume, 500 ft across and ±100 ft high, over "
+    "15 s, with each forecast's own horizontal and vertical spreads: --spread "
+    "per-window-hv; docs/evaluation.md). The paper's methods keep the paper's risk.",
+)
+"""``--risk-volume``, shared by ``simulate`` and ``campaign``."""
+
+
+def _loop_settings(spread: str, risk_volume: str) -> SimulationSettings:
+    """The loop's settings from ``--spread`` and ``--risk-volume``."""
+    kind = check_spread_kind(spread.strip())
+    if risk_volume == "sphere":
+        return SimulationSettings(prior_spread=kind)
+    if kind not in ("averaged", "per-window-hv"):
+        raise MuasInputError(
+            f"--risk-volume nmac uses the per-window-hv spread; --spread {kind} contradicts it"
+        )
+    return nmac_alerting()
 
 
 def default_scenario() -> Scenario:
@@ -121,6 +145,7 @@ def default_scenario() -> Scenario:
     "drawn as in campaigns from the seed.",
 )
 @_SPREAD_OPTION
+@_RISK_VOLUME_OPTION
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Run folder.")
 def simulate(
     scenario: Path | None,
@@ -133,6 +158,7 @@ def simulate(
     faults: bool,
     fault_kind: str | None,
     spread: str,
+    risk_volume: str,
     out: Path,
 ) -> None:
     """Fly one encounter closed-loop and draw the avoidance (like the paper's Figure 12).
@@ -154,7 +180,7 @@ def simulate(
     if not (math.isfinite(sigma) and 0 <= sigma <= 100):
         raise MuasInputError(f"--noise must be in [0, 100] m, got {sigma}")
     run_seed = chosen.seed if seed is None else seed
-    settings = SimulationSettings(prior_spread=check_spread_kind(spread.strip()))
+    settings = _loop_settings(spread, risk_volume)
     predictor = in_loop_predictor(parsed, model_dir, settings.prior_spread)
     record = simulate_run(
         chosen.encounter,
@@ -382,6 +408,7 @@ def write_campaign_outputs(
     "failing solver or predictor) and write daa_faults.csv.",
 )
 @_SPREAD_OPTION
+@_RISK_VOLUME_OPTION
 @click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def campaign(
     encounters: int,
@@ -404,6 +431,7 @@ def campaign(
     sensor: str,
     faults: bool,
     spread: str,
+    risk_volume: str,
     fresh: bool,
 ) -> None:
     """Run many randomised encounters per (noise, method) cell: Table 3 and the DAA table.
@@ -452,9 +480,7 @@ def campaign(
         method_list = ("none", *method_list)
         notes.append("`none` was added to the methods: risk ratios are over its runs")
         click.echo("added none to the methods: risk ratios need its runs")
-    simulation = with_tdc(
-        SimulationSettings(prior_spread=check_spread_kind(spread.strip())), trials=trials
-    )
+    simulation = with_tdc(_loop_settings(spread, risk_volume), trials=trials)
     settings = CampaignSettings(
         encounters=encounters,
         noise_levels=_floats(noise, "--noise"),
