@@ -57,8 +57,9 @@ def test_white_sensor_without_faults_is_the_paper_s_loop_unchanged() -> None:
     assert none.own[-1, 1] == pinned(-2.403447973751144)
     assert none.metrics["mean_deviation_m"] == pinned(3.035000855357093)
     avoid = simulate(encounter, _method("vo-mpc-alert"), CTR, 2.0, 12345, SIMULATION)
-    # The avoidance goes through OSQP, whose releases change the solutions themselves
-    # (pinned build: 22.30 m, 9 fallbacks; OSQP 1.1.3: 21.53 m, 8): its outcome, not digits.
+    # The same code flies this avoidance differently on a fresh install (numpy 2.4.6, OSQP
+    # 1.1.3: 21.53 m, 8 fallbacks; the pinned build: 22.30 m, 9), the solver's iterations
+    # amplifying last-digit differences: its outcome is pinned, not its digits.
     assert avoid.metrics["alert_time_s"] == 9.0
     assert avoid.metrics["min_separation_3d_m"] > 20.0
     assert avoid.metrics["fallbacks"] <= 10
