@@ -165,21 +165,29 @@ def test_bad_settings() -> None:
         TdcSettings(rule="nearest")  # type: ignore[arg-type]
 
 
+def _random_pairs(
+    seed: int, n: int, extent_m: float, flat: tuple[float, float], growth_mps: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n straight-line pairs over 20 s: B starts within ±extent (its height scaled by
+    flat[0]), both at ±60 m/s (climb scaled by flat[1]); RMSE growing at growth_mps."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(21, dtype=float)
+    start_b = rng.uniform(-extent_m, extent_m, (n, 3)) * np.array([1, 1, flat[0]])
+    velocity_a = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, flat[1]])
+    velocity_b = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, flat[1]])
+    path_a = t[None, :, None] * velocity_a[:, None]
+    path_b = start_b[:, None] + t[None, :, None] * velocity_b[:, None]
+    return path_a, path_b, np.broadcast_to(growth_mps * t, (n, 21)).copy()
+
+
 @pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
 @pytest.mark.parametrize("joint_kind", ["event", "product"])
 def test_pairs_proved_apart_have_exactly_zero_risk(rule: str, joint_kind: str) -> None:
     # 400 random straight-line pairs at 0.1–3 km: a pair the bound proves apart has P = 0
     # in the Monte Carlo at every trial count; the bound is not vacuous (it keeps pairs
     # that do conflict and proves most far pairs apart).
-    rng = np.random.default_rng(5)
-    n, steps = 400, 20
-    t = np.arange(steps + 1, dtype=float)
-    start_b = rng.uniform(-3000, 3000, (n, 3)) * np.array([1, 1, 0.02])
-    velocity_a = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, 0.05])
-    velocity_b = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, 0.05])
-    path_a = t[None, :, None] * velocity_a[:, None]
-    path_b = start_b[:, None] + t[None, :, None] * velocity_b[:, None]
-    rmse = np.broadcast_to(5.0 * t, (n, steps + 1)).copy()
+    n = 400
+    path_a, path_b, rmse = _random_pairs(5, n, 3000.0, (0.02, 0.05), 5.0)
     estimator = TdcEstimator(TdcSettings(trials=2000, rule=rule, joint=joint_kind))  # type: ignore[arg-type]
     apart = estimator.impossible(path_a, rmse, path_b, rmse)
     estimate = estimator.estimate(path_a, rmse, path_b, rmse, np.random.default_rng(0))
@@ -236,15 +244,8 @@ def test_the_ellipsoidal_volume_agrees_with_the_reference(case: str, flat: float
 
 @pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
 def test_the_shortcuts_stay_exact_with_an_ellipsoidal_volume(rule: str) -> None:
-    rng = np.random.default_rng(6)
-    n, steps = 300, 20
-    t = np.arange(steps + 1, dtype=float)
-    start_b = rng.uniform(-1500, 1500, (n, 3)) * np.array([1, 1, 0.1])
-    velocity_a = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, 0.1])
-    velocity_b = rng.uniform(-60, 60, (n, 3)) * np.array([1, 1, 0.1])
-    path_a = t[None, :, None] * velocity_a[:, None]
-    path_b = start_b[:, None] + t[None, :, None] * velocity_b[:, None]
-    rmse = np.broadcast_to(4.0 * t, (n, steps + 1)).copy()
+    n = 300
+    path_a, path_b, rmse = _random_pairs(6, n, 1500.0, (0.1, 0.1), 4.0)
     settings = TdcSettings(trials=2000, rule=rule, joint="event", vertical_spread_scale=0.3, **NMAC)  # type: ignore[arg-type]
     estimator = TdcEstimator(settings)
     apart = estimator.impossible(path_a, rmse, path_b, rmse)
