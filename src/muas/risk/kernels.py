@@ -126,11 +126,13 @@ def cone_conflicts(
     axis_a: NDArray[np.float64],
     length_a: NDArray[np.float64],
     radius_a: NDArray[np.float64],
+    second_a: NDArray[np.float64],
     basis_a: NDArray[np.float64],
     vertex_b: NDArray[np.float64],
     axis_b: NDArray[np.float64],
     length_b: NDArray[np.float64],
     radius_b: NDArray[np.float64],
+    second_b: NDArray[np.float64],
     basis_b: NDArray[np.float64],
     draw_row: NDArray[np.int64],
     level_column: NDArray[np.int64],
@@ -142,8 +144,9 @@ def cone_conflicts(
 ) -> NDArray[np.bool_]:  # pragma: no cover - compiled
     """Conflict flags (B, T) of B cone pairs over T = ``trials`` trials.
 
-    Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels), but the radii
-    (B, N, 2): the discs' semi-axes along the first and the second basis vector.
+    Cone arrays as in :class:`muas.risk.tdc.Cones` (batch B, N levels): ``radius`` and
+    ``second`` (B, N) the discs' semi-axes along the first and the second basis vector
+    (the same array for round discs).
     Cone pair b draws level i of trial t from row ``draw_row[b]`` (B,) and
     column ``level_column[b, i]`` (B, N), both ≥ 0: pairs given the same row
     and column share that draw. ``candidates`` (B, N, N) level pairs to
@@ -236,7 +239,9 @@ def cone_conflicts(
                         vertex_a,
                         vertex_b,
                         radius_a,
+                        second_a,
                         radius_b,
+                        second_b,
                         basis_a,
                         basis_b,
                         centre_a,
@@ -256,6 +261,7 @@ def cone_conflicts(
                         size,
                         centre_a,
                         radius_a,
+                        second_a,
                         basis_a,
                         level_column,
                         discs,
@@ -268,6 +274,7 @@ def cone_conflicts(
                         size,
                         centre_b,
                         radius_b,
+                        second_b,
                         basis_b,
                         level_column,
                         discs,
@@ -297,6 +304,7 @@ def _place(
     size: int,
     centre: NDArray[np.float64],
     radius: NDArray[np.float64],
+    second: NDArray[np.float64],
     basis: NDArray[np.float64],
     level_column: NDArray[np.int64],
     discs: NDArray[np.float64],
@@ -304,12 +312,13 @@ def _place(
     out: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
     """Cone b's point at each needed level for the block's trials, (N, 3, BLOCK):
-    its disc draw scaled into the level's disc (an ellipse of semi-axes ``radius[b, i]``)."""
+    its disc draw scaled into the level's disc (an ellipse of semi-axes ``radius[b, i]``
+    and ``second[b, i]``)."""
     for i in range(centre.shape[1]):
         if not needed[b, i]:
             continue
         c = level_column[b, i]
-        r1, r2 = radius[b, i, 0], radius[b, i, 1]
+        r1, r2 = radius[b, i], second[b, i]
         for k in range(3):
             origin, e1, e2 = centre[b, i, k], basis[b, 0, k], basis[b, 1, k]
             row = out[i, k]
@@ -358,7 +367,9 @@ def _aligned_block(
     vertex_a: NDArray[np.float64],
     vertex_b: NDArray[np.float64],
     radius_a: NDArray[np.float64],
+    second_a: NDArray[np.float64],
     radius_b: NDArray[np.float64],
+    second_b: NDArray[np.float64],
     basis_a: NDArray[np.float64],
     basis_b: NDArray[np.float64],
     centre_a: NDArray[np.float64],
@@ -383,8 +394,8 @@ def _aligned_block(
         if not needed[b, i]:
             continue
         c = level_column[b, i]
-        ra1, ra2 = radius_a[b, i, 0], radius_a[b, i, 1]
-        rb1, rb2 = radius_b[b, i, 0], radius_b[b, i, 1]
+        ra1, ra2 = radius_a[b, i], second_a[b, i]
+        rb1, rb2 = radius_b[b, i], second_b[b, i]
         for k in range(3):
             oa, a1, a2 = centre_a[b, i, k], basis_a[b, 0, k], basis_a[b, 1, k]
             ob, b1, b2 = centre_b[b, i, k], basis_b[b, 0, k], basis_b[b, 1, k]

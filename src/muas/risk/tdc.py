@@ -424,12 +424,16 @@ def _kernel_seed(rng: np.random.Generator) -> int:
     return int(rng.integers(0, 2**63 - 1))
 
 
-def _arrays(cones: Cones) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+def _arrays(
+    cones: Cones,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     def c(values: FloatArray) -> FloatArray:
         return np.ascontiguousarray(values, dtype=np.float64)
 
-    radius = np.stack([cones.radius, cones.second_radius], axis=-1)  # (B, N, 2)
-    return c(cones.vertex), c(cones.axis), c(cones.length), c(radius), c(cones.basis)
+    radius = c(cones.radius)
+    # Round discs pass the radius itself as the second semi-axis: no copy.
+    second = radius if cones.radius_2 is None else c(cones.radius_2)
+    return c(cones.vertex), c(cones.axis), c(cones.length), radius, second, c(cones.basis)
 
 
 def _per_start(values: FloatArray, starts: int) -> FloatArray:

@@ -26,6 +26,7 @@ from muas.risk.tdc import Joint, Rule
 from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
 from muas.safety.alerting import AlertFilterSettings, AlertRule, make_alert_rule
 from muas.simulation.methods import Method
+from muas.simulation.metrics import NMAC_HORIZONTAL_M, NMAC_VERTICAL_M
 
 RISK_MPC_IMMEDIATE = 0.5
 """``risk-mpc``'s alert rises at once at an assessment with P_total above this."""
@@ -128,12 +129,6 @@ def build_monitor(
     return SafetyMonitor(
         model, path, predictor, controller, monitor_settings, rng, alerting=alerting
     )
-
-
-NMAC_HORIZONTAL_M = 152.4
-"""The NMAC volume's radius: 500 ft."""
-NMAC_VERTICAL_M = 30.48
-"""The NMAC volume's half-height: 100 ft."""
 
 
 def nmac_alerting(settings: SimulationSettings | None = None) -> SimulationSettings:
