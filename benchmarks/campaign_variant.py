@@ -2,7 +2,7 @@
 
     python benchmarks/campaign_variant.py OUT SUITE N SPREAD SEPARATION [JOBS]
         [--min-margin M] [--vertical-separation M] [--vertical-spread F]
-        [--plan-separation M]
+        [--plan-separation M] [--vertical-pass M] [--vertical-rule fallback|cheapest]
         [--replan-shortfall M] [--threshold P]
         [--joint-steps K]
         [--sensor white|adsb] [--near-term S] [--immediate P|none]
@@ -15,7 +15,8 @@ SUITE is ``encounter-model``, ``nuisance`` or ``default`` (the JSBSim intruders 
 monitor's D_s = 40 m) or risk-mpc's D_s in metres
 (``SimulationSettings.risk_mpc_separation_m``). The options change risk-mpc's
 plan margin floor (``RiskMpcSettings.min_margin_m``), the separation its plan
-keeps (``plan_separation_m``), the vertical half-height of its conflict volume
+keeps (``plan_separation_m``), its passes above or below (``vertical_pass_m``,
+``vertical_rule``), the vertical half-height of its conflict volume
 (``risk_mpc_vertical_separation_m``; with SEPARATION 152.4 and 30.48 the NMAC
 volume), its fresh plans from the nominal path when a plan
 falls short (``replan_shortfall_m``), its alert filter's on-threshold (the
@@ -53,6 +54,8 @@ def main() -> None:
     parser.add_argument("--vertical-separation", type=float)
     parser.add_argument("--vertical-spread", type=float)
     parser.add_argument("--plan-separation", type=float)
+    parser.add_argument("--vertical-pass", type=float)
+    parser.add_argument("--vertical-rule")
     parser.add_argument("--replan-shortfall", type=float)
     parser.add_argument("--threshold", type=float)
     parser.add_argument("--joint-steps", type=int)
@@ -80,6 +83,10 @@ def main() -> None:
         risk = replace(risk, plan_separation_m=args.plan_separation)
     if args.replan_shortfall is not None:
         risk = replace(risk, replan_shortfall_m=args.replan_shortfall)
+    if args.vertical_pass is not None:
+        risk = replace(risk, vertical_pass_m=args.vertical_pass)
+    if args.vertical_rule is not None:
+        risk = replace(risk, vertical_rule=args.vertical_rule)
     simulation = replace(simulation, risk_mpc=risk)
     if args.threshold is not None:
         alert = replace(

@@ -235,3 +235,124 @@ def test_fresh_plans_recover_a_plan_that_a_turning_intruder_has_made_short() -> 
     assert not fresh["nmac"]
     assert fresh["min_separation_h_m"] > 152.4
     assert fresh["max_deviation_m"] < kept["max_deviation_m"]
+
+
+def _head_on_plan(settings: RiskMpcSettings) -> tuple[np.ndarray, np.ndarray, RiskMpcController]:
+    """The strategic plan (21, 6) against a narrow (1 m spread) head-on forecast that meets
+    the UAV 18 s ahead at its altitude, with the forecast (21, 3)."""
+    model = DEFAULT
+    controller = RiskMpcController(model, "osqp", risk=settings)
+    state = np.array([0.0, 0.0, 300.0, 25.0, 0.0, 0.0])
+    reference = _reference(state[:3], state[3:], model.dt_s, model.horizon)
+    offsets = np.arange(21) * 1.0
+    intruder = np.array([1350.0, 0.0, 300.0]) + offsets[:, None] * np.array([-50.0, 0.0, 0.0])
+    forecast = IntruderForecast(
+        0.0, 1.0, intruder, np.ones(21), _reference(state[:3], state[3:], 1.0, 20)
+    )
+    near = intruder[0] + np.arange(model.horizon + 1)[:, None] * model.dt_s * [-50.0, 0, 0]
+    controller.solve(
+        ControlProblem(state, reference, near, np.eye(3) * 0.01, True, forecast=forecast)
+    )
+    assert controller._plan is not None
+    return controller._plan, intruder, controller
+
+
+def test_a_plan_may_pass_above_or_below_where_that_costs_less_than_a_turn() -> None:
+    side, intruder, _ = _head_on_plan(RiskMpcSettings())
+    gap = side[:, :3] - intruder
+    k = int(np.argmin(np.hypot(gap[:, 0], gap[:, 1])))
+    assert np.hypot(gap[k, 0], gap[k, 1]) >= 155.0  # to the right, past the plan separation
+    # ``cheapest``: 40 m above or below costs less than 160 m aside (a turn of hundreds
+    # of metres); where the aircraft are within the plan separation across, the plan is
+    # at least the vertical pass (and its margin) above or below.
+    vertical, intruder, controller = _head_on_plan(
+        RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest")
+    )
+    assert controller.vertical_passes == 1
+    gap = vertical[:, :3] - intruder
+    across = np.hypot(gap[:, 0], gap[:, 1])
+    assert across.min() < 60.0  # it no longer turns away
+    assert np.all(np.abs(gap[across < 152.4, 2]) >= 40.0)
+    nominal = _reference(np.array([0.0, 0.0, 300.0]), np.array([25.0, 0.0, 0.0]), 1.0, 20)
+    off_path = np.linalg.norm(vertical[:, :3] - nominal[:, :3], axis=1)
+    assert off_path.max() < 70.0  # against the side's 160 m and more
+    assert np.linalg.norm(side[:, :3] - nominal[:, :3], axis=1).max() > 150.0
+    # ``fallback``: the side keeps its separation, so the plan is the side's, exactly.
+    fallback, _, controller = _head_on_plan(RiskMpcSettings(vertical_pass_m=40.0))
+    assert controller.vertical_passes == 0
+    np.testing.assert_array_equal(fallback, side)
+
+
+def test_a_shortfall_against_a_cylinder_counts_the_better_of_across_and_above() -> None:
+    from muas.control.base import ControlResult
+    from muas.control.risk_mpc import _shortfall
+
+    def result(gap: list[float]) -> ControlResult:
+        states = np.zeros((2, 6))
+        states[1, :3] = gap
+        return ControlResult(np.zeros(3), states, np.zeros((1, 3)), "optimal", "solved", 0, 0, 0)
+
+    intruder, need, height = np.zeros((2, 3)), np.array([160.0]), np.array([40.0])
+    assert _shortfall(result([150.0, 0.0, 0.0]), intruder, need) == pytest.approx(10.0)
+    assert _shortfall(result([150.0, 0.0, 0.0]), intruder, need, height) == pytest.approx(10.0)
+    # 30 m above and 50 m aside: 10 m short of 40 m above, i.e. 40 m in horizontal metres.
+    assert _shortfall(result([50.0, 0.0, 30.0]), intruder, need, height) == pytest.approx(40.0)
+    assert _shortfall(result([50.0, 0.0, -45.0]), intruder, need, height) == pytest.approx(-20.0)
+    # The sphere reads 30 m above and 150 m aside as kept; the cylinder does too (aside).
+    assert _shortfall(result([150.0, 0.0, 60.0]), intruder, need) < 0
+    with pytest.raises(MuasInputError, match="vertical_pass_m"):
+        RiskMpcSettings(vertical_pass_m=0.0)
+    with pytest.raises(MuasInputError, match="vertical_rule"):
+        RiskMpcSettings(vertical_rule="always")  # type: ignore[arg-type]
+
+
+def test_a_held_vo_side_leans_the_rows_to_the_planner_s_side() -> None:
+    from muas.control.linearise import VoSideMemory
+
+    memory = VoSideMemory()
+    # Head-on, the intruder 3 m above, the UAV sinking towards it: the lean is clearly
+    # downwards (below); held above, every row leans up, ⟂ the line of sight.
+    position = np.array([[500.0, 0.0, 3.0], [495.0, 0.0, 3.0]])
+    velocity = np.array([[70.0, 0.0, -10.0], [70.0, 0.0, -10.0]])
+    assert np.all(memory.leans(position, velocity)[:, 2] < 0)
+    memory.hold(np.array([0.0, 0.0, 1.0]))
+    sides = memory.leans(position, velocity)
+    assert np.all(sides[:, 2] > 0.99)
+    np.testing.assert_allclose(np.sum(sides * position, axis=1), 0.0, atol=1e-9)
+
+
+def _nmac_alerting_run(index: int, risk: RiskMpcSettings) -> dict[str, float]:
+    """``risk-mpc:blend``'s run of one encounter-model encounter with NMAC alerting
+    (``nmac_alerting()``), as a campaign flies it (σ = 2 m, seed 0, 1000 trials)."""
+    from dataclasses import replace
+
+    from muas.simulation.campaign import CampaignSettings, make_tasks, run_task
+    from muas.simulation.suites import traffic_suite
+    from muas.simulation.wiring import nmac_alerting, with_tdc
+
+    simulation = replace(nmac_alerting(), risk_mpc=risk)
+    settings = CampaignSettings(
+        encounters=index + 1,
+        noise_levels=(2.0,),
+        methods=("risk-mpc:blend",),
+        seed=0,
+        simulation=with_tdc(simulation, trials=1000),
+        suite=traffic_suite("encounter-model", None),
+        risk_ratios=False,
+    )
+    (task,) = [t for t in make_tasks(settings, None) if t.index == index]
+    row = run_task(task)
+    return {key: float(row[key]) for key in ("nmac", "min_separation_h_m", "max_deviation_m")}
+
+
+def test_passing_below_resolves_an_nmac_that_the_turn_left_127_m_across() -> None:
+    # Encounter-model encounter 937: a 132° crossing alerted 14.7 s ahead. Turning behind,
+    # the UAV passed 127 m across, level with the intruder (an NMAC), after 498 m of
+    # deviation; planned below it, and with the tactical VO held to the same side, it
+    # passes clear and leaves its path by far less.
+    turned = _nmac_alerting_run(937, RiskMpcSettings())
+    below = _nmac_alerting_run(937, RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest"))
+    assert turned["nmac"]
+    assert 100.0 < turned["min_separation_h_m"] < 152.4
+    assert not below["nmac"]
+    assert below["max_deviation_m"] < 0.5 * turned["max_deviation_m"]

@@ -266,3 +266,42 @@ def test_the_near_term_comes_from_the_trackers_then_fades_into_the_predictor() -
     np.testing.assert_allclose(paths[5.0][:, 5:], paths[0.0][:, 5:], atol=1e-9)
     with pytest.raises(MuasInputError, match="near term must be >= 0 s, got -1"):
         MonitorSettings(near_term_s=-1.0)
+
+
+class ForecastSpy:
+    """risk-mpc's planner, recording the forecasts the monitor hands it."""
+
+    uses_forecast = True
+
+    def __init__(self) -> None:
+        self.inner = make_controller("risk-mpc", "osqp", DEFAULT)
+        self.forecasts: list = []  # type: ignore[type-arg]
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def solve(self, problem):  # type: ignore[no-untyped-def]
+        if problem.forecast is not None:
+            self.forecasts.append(problem.forecast)
+        return self.inner.solve(problem)
+
+
+@pytest.mark.parametrize(("spread", "vertical"), [("per-window", False), ("per-window-hv", True)])
+def test_the_planner_gets_the_forecast_s_vertical_spread_where_it_has_one(
+    spread: str, vertical: bool
+) -> None:
+    spy = ForecastSpy()
+    predictor = physical_predictor("blend", spread)  # type: ignore[arg-type]
+    _head_on(SafetyMonitor(DEFAULT, PATH, predictor, spy), steps=200, miss_m=2.0)  # type: ignore[arg-type]
+    assert spy.forecasts
+    last = spy.forecasts[-1]
+    if vertical:
+        assert last.vertical_spread_m is not None
+        assert last.vertical_spread_m.shape == last.spread_m.shape
+        # Altitude is known far better than position across (a quarter or so, 10 s ahead).
+        assert np.all(last.vertical_spread_m[5:] < last.spread_m[5:])
+    else:
+        assert last.vertical_spread_m is None

@@ -95,11 +95,16 @@ class IntruderForecast:
     """(H+1,) per-axis standard deviation of those positions (the forecast's RMSE(t)), m."""
     reference: FloatArray
     """(H+1, 6) the UAV's nominal states at k·step_s from *now*, m and m/s."""
+    vertical_spread_m: FloatArray | None = None
+    """(H+1,) standard deviation of the positions' vertical component, m, where the
+    forecast has its own (``per-window-hv``); None: ``spread_m`` stands for every axis."""
 
     def check(self) -> None:
         """Refuse inconsistent shapes or non-finite values, naming the field."""
         h = np.asarray(self.positions).shape[0]
         shapes = {"positions": (h, 3), "spread_m": (h,), "reference": (h, STATE_SIZE)}
+        if self.vertical_spread_m is not None:
+            shapes["vertical_spread_m"] = (h,)
         for name, shape in shapes.items():
             value = np.asarray(getattr(self, name))
             if value.shape != shape or h < 2:

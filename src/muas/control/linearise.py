@@ -92,6 +92,13 @@ class VoSideMemory:
         self._idle = 0
         self.flips = 0
 
+    def hold(self, side: FloatArray) -> None:
+        """Take ``side`` (3,) as the conflict's side now (a planner above this layer chose
+        it): the next rows lean to it, projected ⟂ the line of sight, until the lean has
+        been clearly against it for ``flip_steps`` steps (held again each step, never)."""
+        self._side = np.asarray(side, dtype=float).copy()
+        self._against = 0
+
     def leans(self, relative_position: FloatArray, relative_velocity: FloatArray) -> FloatArray:
         """The sides ŵ (K, 3) for the VO rows of one control step, and update the memory.
 

@@ -36,7 +36,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import numpy as np
 from scipy.stats import norm
@@ -54,6 +56,9 @@ from muas.control.model import UavModel
 from muas.control.qp_clarabel import ClarabelController
 from muas.errors import MuasInputError
 from muas.types import FloatArray
+
+VerticalRule = Literal["fallback", "cheapest"]
+VERTICAL_RULES: tuple[str, ...] = ("fallback", "cheapest")
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,32 @@ class RiskMpcSettings:
     behaviour before; measured against it on the same encounters: encounter-model NMACs
     5 → 2 of 1 000, none new; nuisance 1 → 2 of 1 000; default suite σ = 2 m success
     99.7 % both). 40 m, a quarter of the plan separation, was set once, not swept."""
+    vertical_pass_m: float | None = None
+    """Vertical separation of a plan that passes above or below the intruder, m (before a
+    margin from the forecast's vertical spread, capped at ``max_margin_m`` scaled by
+    ``vertical_pass_m / plan_separation_m``). None: the plan passes to a side only (the
+    behaviour before). With a value, the plan keeps the outside of a cylinder instead of
+    a sphere — ``plan_separation_m`` across or this much above or below, what an NMAC
+    needs (500 ft across, ±100 ft) — and passes above or below as ``vertical_rule`` says."""
+    vertical_rule: VerticalRule = "fallback"
+    """When the plan passes above or below (with ``vertical_pass_m``): ``fallback``, when
+    the plan on the horizontal side falls short of its separation by more than
+    ``vertical_shortfall_m`` and one above or below falls short by no more than that (the
+    manned aircraft's right of way: the UAV turns away where it can); ``cheapest``, at the
+    first plan of a conflict, whichever of the side, above and below keeps its separation
+    at the least tracking cost (a climb of tens of metres costs less than a turn of
+    hundreds), later as ``fallback``."""
+    vertical_shortfall_m: float = 10.0
+    """See ``vertical_rule``, m."""
+    no_crossing_m: float = 15.0
+    """Where the aircraft are already this far apart vertically (m, the trackers'
+    estimates), a plan above or below passes on the side the UAV is on: it never climbs
+    or descends through the intruder's altitude (a forecast vertical rate, noisy over a
+    10 s window, had chosen the far side and the UAV crossed the intruder's level)."""
+    min_altitude_m: float | None = 15.24
+    """The lowest altitude a plan below the intruder may reach (z of the frame: height
+    above ground in the encounter-model suites; 15.24 m = 50 ft, the models' lower
+    scope), m; a plan below that goes lower is not taken. None: no floor."""
     tactical_vo: bool = True
     """The tactical layer is VO-MPC (True) or plain MPC (False)."""
     vo_side: VoSideSettings = field(default_factory=VoSideSettings)
@@ -122,6 +153,23 @@ class RiskMpcSettings:
         if not 0 <= self.min_margin_m <= self.max_margin_m:
             raise MuasInputError(
                 f"risk-mpc min_margin_m must be in [0, max_margin_m], got {self.min_margin_m}"
+            )
+        if self.vertical_pass_m is not None and not (
+            self.vertical_pass_m > 0 and math.isfinite(self.vertical_pass_m)
+        ):
+            raise MuasInputError(
+                f"risk-mpc vertical_pass_m must be > 0 or None, got {self.vertical_pass_m}"
+            )
+        if self.vertical_rule not in VERTICAL_RULES:
+            raise MuasInputError(
+                f"risk-mpc vertical_rule must be one of {', '.join(VERTICAL_RULES)}, "
+                f"got {self.vertical_rule!r}"
+            )
+        if not self.no_crossing_m >= 0:
+            raise MuasInputError(f"risk-mpc no_crossing_m must be >= 0, got {self.no_crossing_m}")
+        if not self.vertical_shortfall_m >= 0:
+            raise MuasInputError(
+                f"risk-mpc vertical_shortfall_m must be >= 0, got {self.vertical_shortfall_m}"
             )
 
 
@@ -183,14 +231,50 @@ def plan_side(
     return give_way_side(reference[k, 3:], intruder_velocity, settings.head_on_deg)
 
 
-def _shortfall(result: ControlResult, intruder: FloatArray, need: FloatArray) -> float:
+UP: FloatArray = np.array([0.0, 0.0, 1.0])
+DOWN: FloatArray = np.array([0.0, 0.0, -1.0])
+
+
+def _is_vertical(side: FloatArray) -> bool:
+    """Whether a plan's side (3,) is above or below the intruder (not a horizontal one)."""
+    return abs(float(side[2])) > 0.5
+
+
+def _shortfall(
+    result: ControlResult,
+    intruder: FloatArray,
+    need: FloatArray,
+    need_vertical: FloatArray | None = None,
+) -> float:
     """How far a strategic plan falls short of the separation it needs, m (≤ 0: it keeps
     it): the largest need − distance to the forecast over the plan's steps 1..H; a plan
-    that fell back (escape, shifted) counts as short by the whole need."""
+    that fell back (escape, shifted) counts as short by the whole need.
+
+    With ``need_vertical`` (H,) the separation is a cylinder's outside: at each step the
+    smaller of the horizontal deficit and the vertical one (in horizontal metres, scaled
+    by need / need_vertical), so a plan that passes above or below compares with one that
+    passes to a side."""
     if result.status != "optimal":
         return float(need.max())
-    distance = np.linalg.norm(result.plan_states[1:, :3] - intruder[1:], axis=1)
-    return float(np.max(need - distance))
+    gap = result.plan_states[1:, :3] - intruder[1:]
+    if need_vertical is None:
+        return float(np.max(need - np.linalg.norm(gap, axis=1)))
+    across = np.hypot(gap[:, 0], gap[:, 1])
+    vertical = (need_vertical - np.abs(gap[:, 2])) * need / need_vertical
+    return float(np.max(np.minimum(need - across, vertical)))
+
+
+def _tracking_cost(result: ControlResult, reference: FloatArray, model: UavModel) -> float:
+    """The strategic QP's tracking cost of a plan (its objective less the control term):
+    Q_pos·‖Δp‖² + Q_vel·‖Δv‖² + w_z·Δv_z² summed over steps 1..H; inf for a fallback."""
+    if result.status != "optimal":
+        return math.inf
+    error = result.plan_states[1:] - reference[1:]
+    return float(
+        model.position_weight * np.sum(error[:, :3] ** 2)
+        + model.velocity_weight * np.sum(error[:, 3:] ** 2)
+        + model.vertical_weight * np.sum(error[:, 5] ** 2)
+    )
 
 
 def make_planning_controller(
@@ -269,6 +353,10 @@ class RiskMpcController:
         """Times the plan's side changed (``RiskMpcSettings.replan_shortfall_m``)."""
         self.fresh_plans = 0
         """Plans followed that were made from the nominal path (``replan_shortfall_m``)."""
+        self._now_above = 0.0
+        """The UAV's height above the intruder at the latest plan, m (trackers' estimates)."""
+        self.vertical_passes = 0
+        """Times the plan's side became above or below the intruder (``vertical_rule``)."""
 
     def _planner(self, step_s: float, horizon: int) -> PlanningController:
         key = (step_s, horizon)
@@ -310,12 +398,31 @@ class RiskMpcController:
             # changed at most once, by ``replan_shortfall_m``.
             self._side = plan_side(reference, intruder, step, self.risk)
         need = self.settings.d_min_m + margin
+        need_vertical = self._vertical_need(forecast, query, offsets)
+        self._now_above = float(problem.state[2] - intruder[0, 2])
 
         def plan(side: FloatArray, around: FloatArray) -> ControlResult:
-            # Normals: from the intruder to the guess, biased to the side by the separation
-            # needed, so that near the closest approach they point to that side.
-            direction = around - intruder[1:] + side * need[:, None]
-            normals = direction / np.maximum(np.linalg.norm(direction, axis=1), 1e-9)[:, None]
+            if need_vertical is not None and _is_vertical(side):
+                # Above or below: a vertical row where the guess or the nominal path is
+                # within twice the horizontal separation of the intruder, the cylinder's
+                # side (horizontal) elsewhere. Twice: a forecast that passes just outside
+                # it horizontally and then turns in must find the UAV already above or
+                # below, not level; the nominal too: a guess that turned away must be
+                # free to come back.
+                gap = around - intruder[1:]
+                gap[:, 2] = 0.0
+                across = np.linalg.norm(gap, axis=1)
+                nominal = np.linalg.norm(reference[1:, :2] - intruder[1:, :2], axis=1)
+                rows = np.minimum(across, nominal) < 2.0 * need
+                normals = gap / np.maximum(across, 1e-9)[:, None]
+                normals[rows] = side
+                row_margin = np.where(rows, need_vertical, need) - self.settings.d_min_m
+            else:
+                # Normals: from the intruder to the guess, biased to the side by the
+                # separation needed, so that near the closest approach they point to it.
+                direction = around - intruder[1:] + side * need[:, None]
+                normals = direction / np.maximum(np.linalg.norm(direction, axis=1), 1e-9)[:, None]
+                row_margin = margin
             return planner.solve(
                 ControlProblem(
                     problem.state,
@@ -323,32 +430,39 @@ class RiskMpcController:
                     intruder,
                     problem.velocity_covariance,
                     False,
-                    separation_margin_m=margin,
+                    separation_margin_m=row_margin,
                     separation_normals=normals,
                 )
             )
 
+        def short(result: ControlResult) -> float:
+            return _shortfall(result, intruder, need, need_vertical)
+
         result = plan(self._side, guess)
         limit = self.risk.replan_shortfall_m
         if limit is not None and not first:
-            shortfall = _shortfall(result, intruder, need)
+            shortfall = short(result)
             if shortfall > limit:
                 # The kept plan cannot keep the separation: plans from the nominal path
                 # (a fresh linearisation) on both sides, against it.
                 kept = planner.memory()
                 again = plan(self._side, reference[1:, :3])
                 after_again = planner.memory()
-                fresh = _shortfall(again, intruder, need)
+                fresh = short(again)
                 if fresh < shortfall:
                     result, shortfall, kept = again, fresh, after_again
                     self.fresh_plans += 1
-                if self.side_changes == 0:  # once per conflict: a side that flips is no side
+                # Once per conflict: a side that flips is no side; above and below do not
+                # flip (that would cross the intruder's altitude).
+                if self.side_changes == 0 and not _is_vertical(self._side):
                     other = plan(-self._side, reference[1:, :3])
-                    if _shortfall(other, intruder, need) <= shortfall - limit:
+                    if short(other) <= shortfall - limit:
                         self._side = -self._side
                         self.side_changes += 1
                         result, kept = other, planner.memory()
                 planner.restore(kept)  # the planner as the chosen plan left it
+        if need_vertical is not None and not _is_vertical(self._side) and self.vertical_passes == 0:
+            result = self._maybe_vertical(result, first, plan, short, guess, reference, planner)
         self.plans += 1
         self.plan_fallbacks += int(result.fallback)
         if result.status == "escape":
@@ -356,6 +470,76 @@ class RiskMpcController:
         self._plan = result.plan_states
         self._plan_times = offsets
         self._plan_age_s = 0.0
+
+    def _vertical_need(
+        self, forecast: IntruderForecast, query: FloatArray, offsets: FloatArray
+    ) -> FloatArray | None:
+        """The vertical separation (H,) a plan above or below keeps at steps 1..H, m: the
+        ``vertical_pass_m`` and a margin z·σ_z from the forecast's vertical spread (its
+        per-axis one where it has none), kept within the horizontal margin's bounds scaled
+        like the volume; None without ``vertical_pass_m``."""
+        height = self.risk.vertical_pass_m
+        if height is None:
+            return None
+        sigma = (
+            forecast.spread_m if forecast.vertical_spread_m is None else forecast.vertical_spread_m
+        )
+        spread = np.interp(query, offsets, sigma)[1:]
+        scale = height / max(self.risk.plan_separation_m, self.settings.d_min_m)
+        low, high = self.risk.min_margin_m * scale, self.risk.max_margin_m * scale
+        need: FloatArray = height + np.clip(self._z * spread, low, high)
+        return need
+
+    def _maybe_vertical(
+        self,
+        result: ControlResult,
+        first: bool,
+        plan: Callable[[FloatArray, FloatArray], ControlResult],
+        short: Callable[[ControlResult], float],
+        guess: FloatArray,
+        reference: FloatArray,
+        planner: PlanningController,
+    ) -> ControlResult:
+        """The plan above or below the intruder instead of ``result`` (the horizontal side's),
+        as ``RiskMpcSettings.vertical_rule`` says; the side is then kept (changed once)."""
+        rule, tolerance = self.risk.vertical_rule, self.risk.vertical_shortfall_m
+        shortfall = short(result)
+        if not ((first and rule == "cheapest") or shortfall > tolerance):
+            return result
+        assert self._side is not None
+        side = self._side
+        kept = planner.memory()
+        options = []
+        above = self._now_above
+        for face in (UP, DOWN):
+            if abs(above) >= self.risk.no_crossing_m and np.sign(above) != face[2]:
+                continue  # not through the intruder's altitude
+            candidate = plan(face, guess)
+            floor = self.risk.min_altitude_m
+            if face[2] < 0 and floor is not None and candidate.plan_states[:, 2].min() < floor:
+                continue  # not into the ground
+            options.append((short(candidate), candidate, face, planner.memory()))
+        if first and rule == "cheapest":
+            options.append((shortfall, result, side, kept))
+        if not options:
+            planner.restore(kept)
+            return result
+        if first and rule == "cheapest":
+            keeping = [o for o in options if o[0] <= tolerance]
+            if keeping:
+                costs = [_tracking_cost(o[1], reference, self._model) for o in keeping]
+                best = keeping[int(np.argmin(costs))]
+            else:
+                best = min(options, key=lambda o: o[0])
+        else:
+            best = min(options, key=lambda o: o[0])
+            if not (best[0] <= tolerance and best[0] < shortfall):
+                best = (shortfall, result, side, kept)
+        planner.restore(best[3])
+        if _is_vertical(best[2]):
+            self._side = best[2]
+            self.vertical_passes += 1
+        return best[1]
 
     def solve(self, problem: ControlProblem) -> ControlResult:
         """The tactical control; ``solve_time_s`` includes a strategic replan made in it."""
@@ -375,6 +559,12 @@ class RiskMpcController:
             query: FloatArray = self._plan_age_s + np.arange(n + 1, dtype=np.float64) * dt
             reference = _interpolate(self._plan_times, self._plan, query)
             tactical = replace(tactical, reference=reference)
+        memory = self._tactical.side_memory
+        if memory is not None and self._side is not None and _is_vertical(self._side):
+            # A plan above or below: the tactical VO passes on the same side (its own lean,
+            # from the line of sight a few metres off level, took the other one and climbed
+            # into a pass planned below).
+            memory.hold(self._side)
         self._plan_age_s += self._model.dt_s
         result = self._tactical.solve(tactical)
         return replace(result, solve_time_s=time.perf_counter() - started)

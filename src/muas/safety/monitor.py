@@ -84,6 +84,11 @@ class MonitorSettings:
     """VO activation range, metres (paper: 75)."""
     release_s: float = 3.0
     """Back to the nominal path after this long without an alert, once diverging."""
+    release_horizontal_m: float = 0.0
+    """Avoidance also goes on while the intruder is this close horizontally, m, diverging
+    or not: a UAV that passed above or below must not climb or descend back to its path
+    beside the intruder (an NMAC is within 152.4 m across and ±30.48 m). 0: no such
+    hold (the paper's)."""
     tracking_gain: float = 0.25
     """k_p of the nominal path-following law a = k_p Δp + 2√k_p Δv, 1/s²."""
     jerk_sigma: float = 3.0
@@ -124,6 +129,10 @@ class MonitorSettings:
     def __post_init__(self) -> None:
         if not self.noise_sigma_m >= 0:
             raise MuasInputError(f"noise sigma must be >= 0 m, got {self.noise_sigma_m}")
+        if not self.release_horizontal_m >= 0:
+            raise MuasInputError(
+                f"release_horizontal_m must be >= 0 m, got {self.release_horizontal_m}"
+            )
         if self.control_prediction not in ("tracker", "forecast"):
             raise MuasInputError(
                 f"control prediction must be tracker or forecast, got {self.control_prediction!r}"
@@ -270,6 +279,7 @@ class SafetyMonitor:
         self._forecast_t = math.nan
         self._forecast_path: FloatArray | None = None
         self._forecast_rmse: FloatArray | None = None
+        self._forecast_vertical_rmse: FloatArray | None = None
         self._forecast_ok = True
         if self.controller is not None:
             self.controller.reset()
@@ -302,6 +312,7 @@ class SafetyMonitor:
         self._forecast_path = path[1]
         # The planner's margin: the intruder's (horizontal, where the spread has two).
         self._forecast_rmse = rmse[1] if rmse.ndim == 2 else rmse[1, :, 0]
+        self._forecast_vertical_rmse = None if rmse.ndim == 2 else rmse[1, :, 1]
         return True
 
     def _near_term(self, path: FloatArray) -> FloatArray:
@@ -370,6 +381,7 @@ class SafetyMonitor:
             positions=self._forecast_path,
             spread_m=self._forecast_rmse,
             reference=self.path.states(t + offsets),
+            vertical_spread_m=self._forecast_vertical_rmse,
         )
 
     @staticmethod
@@ -412,7 +424,9 @@ class SafetyMonitor:
             if self._alert or in_range:
                 self._mode = "avoid"
             elif self._mode == "avoid" and not closing and t - self._last_alert_t >= s.release_s:
-                self._mode = "nominal"
+                beside = float(np.hypot(relative[0], relative[1])) < s.release_horizontal_m
+                if not beside:
+                    self._mode = "nominal"
         vo_active = self._mode == "avoid" and (in_range if s.vo_activation == "range" else True)
         result = None
         if self._mode == "avoid" and self.controller is not None:

@@ -125,6 +125,8 @@ class CampaignSettings:
         if self.faults is None:
             data.pop("faults")
         monitor = data["simulation"]["monitor"]
+        if monitor.get("release_horizontal_m") == 0.0:
+            monitor.pop("release_horizontal_m")
         for key in ("intruder_sigma_m", "innovation_gate"):
             if monitor.get(key) is None:
                 monitor.pop(key, None)
@@ -137,6 +139,16 @@ class CampaignSettings:
             data["simulation"]["risk_mpc"].pop("min_margin_m")
         if data["simulation"]["risk_mpc"].get("replan_shortfall_m", 0) is None:
             data["simulation"]["risk_mpc"].pop("replan_shortfall_m")
+        if data["simulation"]["risk_mpc"].get("vertical_pass_m", 0) is None:
+            # No pass above or below: its rule and tolerance change nothing (added later).
+            for key in (
+                "vertical_pass_m",
+                "vertical_rule",
+                "vertical_shortfall_m",
+                "no_crossing_m",
+                "min_altitude_m",
+            ):
+                data["simulation"]["risk_mpc"].pop(key, None)
         if data["simulation"].get("prior_spread") == "averaged":
             data["simulation"].pop("prior_spread")
         if data["simulation"].get("risk_mpc_separation_m", 0) is None:

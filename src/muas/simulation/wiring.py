@@ -120,6 +120,13 @@ def build_monitor(
         if settings.risk_mpc_vertical_spread_scale != 1.0:
             tdc = replace(tdc, vertical_spread_scale=settings.risk_mpc_vertical_spread_scale)
         monitor_settings = replace(monitor_settings, tdc=tdc)
+        if settings.risk_mpc.vertical_pass_m is not None:
+            # A pass above or below goes on until the intruder is past the plan separation
+            # across: the nominal law would otherwise climb back beside it.
+            release = max(
+                monitor_settings.release_horizontal_m, settings.risk_mpc.plan_separation_m
+            )
+            monitor_settings = replace(monitor_settings, release_horizontal_m=release)
         alerting = make_alert_rule(settings.risk_mpc_alert)
         monitor_settings = replace(monitor_settings, near_term_s=settings.risk_mpc_near_term_s)
     elif method.controller is not None:
