@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -237,15 +238,21 @@ def test_fresh_plans_recover_a_plan_that_a_turning_intruder_has_made_short() -> 
     assert fresh["max_deviation_m"] < kept["max_deviation_m"]
 
 
-def _head_on_plan(settings: RiskMpcSettings) -> tuple[np.ndarray, np.ndarray, RiskMpcController]:
+def _head_on_plan(
+    settings: RiskMpcSettings,
+    altitude_m: float = 300.0,
+    intruder_altitude_m: float = 300.0,
+    intruder_climb_mps: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, RiskMpcController]:
     """The strategic plan (21, 6) against a narrow (1 m spread) head-on forecast that meets
-    the UAV 18 s ahead at its altitude, with the forecast (21, 3)."""
+    the UAV 18 s ahead, with the forecast (21, 3)."""
     model = DEFAULT
     controller = RiskMpcController(model, "osqp", risk=settings)
-    state = np.array([0.0, 0.0, 300.0, 25.0, 0.0, 0.0])
+    state = np.array([0.0, 0.0, altitude_m, 25.0, 0.0, 0.0])
     reference = _reference(state[:3], state[3:], model.dt_s, model.horizon)
     offsets = np.arange(21) * 1.0
-    intruder = np.array([1350.0, 0.0, 300.0]) + offsets[:, None] * np.array([-50.0, 0.0, 0.0])
+    start = np.array([1350.0, 0.0, intruder_altitude_m])
+    intruder = start + offsets[:, None] * np.array([-50.0, 0.0, intruder_climb_mps])
     forecast = IntruderForecast(
         0.0, 1.0, intruder, np.ones(21), _reference(state[:3], state[3:], 1.0, 20)
     )
@@ -356,3 +363,28 @@ def test_passing_below_resolves_an_nmac_that_the_turn_left_127_m_across() -> Non
     assert 100.0 < turned["min_separation_h_m"] < 152.4
     assert not below["nmac"]
     assert below["max_deviation_m"] < 0.5 * turned["max_deviation_m"]
+
+
+def test_a_vertical_pass_keeps_off_the_ground_and_does_not_cross_the_intruder_s_altitude() -> None:
+    settings = RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest")
+    # 10 m under an intruder at 40 m, below is the cheaper pass, but under 15 m: above.
+    plan, intruder, controller = _head_on_plan(settings, 30.0, 40.0)
+    free, _, _ = _head_on_plan(replace(settings, min_altitude_m=None), 30.0, 40.0)
+    assert free[:, 2].min() < 15.24  # what the floor prevents
+    gap = plan[:, :3] - intruder
+    near = np.hypot(gap[:, 0], gap[:, 1]) < 152.4
+    assert controller.vertical_passes == 1
+    assert np.all(gap[near, 2] >= 40.0)
+    # 20 m above an intruder forecast to climb 4 m/s: the pass below is the cheapest, but
+    # it puts the UAV below an aircraft it is now above; above cannot be kept (90 m of
+    # climb in 18 s), so the plan turns aside (and keeps out of the NMAC volume).
+    crossing, intruder, _ = _head_on_plan(
+        replace(settings, no_crossing_m=math.inf), 320.0, 300.0, 4.0
+    )
+    gap = crossing[:, :3] - intruder
+    assert gap[np.hypot(gap[:, 0], gap[:, 1]) < 152.4, 2].max() <= -40.0  # what it prevents
+    plan, intruder, controller = _head_on_plan(settings, 320.0, 300.0, 4.0)
+    assert controller.vertical_passes == 0
+    gap = plan[:, :3] - intruder
+    assert np.all((np.hypot(gap[:, 0], gap[:, 1]) >= 152.4) | (np.abs(gap[:, 2]) >= 30.48))
+    assert np.hypot(gap[:, 0], gap[:, 1]).min() > 100.0

@@ -305,3 +305,23 @@ def test_the_planner_gets_the_forecast_s_vertical_spread_where_it_has_one(
         assert np.all(last.vertical_spread_m[5:] < last.spread_m[5:])
     else:
         assert last.vertical_spread_m is None
+
+
+def test_avoidance_goes_on_while_the_intruder_is_beside() -> None:
+    # Head-on 2 m apart: past the closest approach, diverging and without an alert, the
+    # UAV goes back to its path after 3 s — unless the intruder is still within
+    # release_horizontal_m across.
+    def modes(release_m: float) -> list[str]:
+        settings = MonitorSettings(release_horizontal_m=release_m)
+        controller = make_controller("vo-mpc", "osqp", DEFAULT)
+        monitor = SafetyMonitor(DEFAULT, PATH, CTR, controller, settings)
+        return [d.mode for d in _head_on(monitor, steps=400)]
+
+    plain, held = modes(0.0), modes(1000.0)
+    assert "avoid" in plain
+    assert plain[-1] == "nominal"
+    assert held[: plain.index("avoid")] == plain[: plain.index("avoid")]
+    first_release = len(plain) - plain[::-1].index("avoid")
+    assert all(mode == "avoid" for mode in held[plain.index("avoid") : first_release + 50])
+    with pytest.raises(MuasInputError, match="release_horizontal_m"):
+        MonitorSettings(release_horizontal_m=-1.0)
