@@ -214,6 +214,26 @@ def test_simulate_with_the_nmac_risk_volume_alerts_and_resolves_the_head_on(
     assert metrics["success"] is True
     assert metrics["alert_time_s"] is not None
     assert metrics["min_separation_h_m"] > 152.4  # the plan keeps 160 m, past the NMAC radius
+    # Free to pass above or below, it passes over or under the intruder, off its path by a
+    # quarter as much.
+    above = tmp_path / "above"
+    result = muas(
+        "simulate",
+        "--method",
+        "risk-mpc:blend",
+        "--risk-volume",
+        "nmac",
+        "--vertical-pass",
+        "cheapest",
+        "--out",
+        str(above),
+    )
+    assert result.returncode == 0, result.stderr
+    vertical = json.loads((above / "metrics.json").read_text())
+    assert vertical["nmac"] is False
+    assert vertical["min_separation_h_m"] < 50.0
+    assert vertical["min_separation_3d_m"] > 30.48
+    assert vertical["max_deviation_m"] < 0.5 * metrics["max_deviation_m"]
 
 
 @pytest.mark.parametrize(

@@ -296,6 +296,28 @@ def test_nmac_alerting_changes_risk_mpc_only() -> None:
     assert paper.settings.tdc.joint_steps == 10
 
 
+def test_vertical_passes_change_risk_mpc_only_and_hold_it_while_beside() -> None:
+    from muas.simulation.campaign import CampaignSettings
+    from muas.simulation.wiring import VERTICAL_PASS_M, build_monitor, vertical_passes
+
+    settings = vertical_passes(rule="fallback")
+    assert settings.risk_mpc.vertical_pass_m == VERTICAL_PASS_M == 40.0
+    assert settings.risk_mpc.vertical_rule == "fallback"
+    path = StraightPath(np.zeros(3), np.array([20.0, 0.0, 0.0]))
+    predictor = physical_predictor("ctr")
+    rng = np.random.default_rng(0)
+    risk = build_monitor(parse_method("risk-mpc"), predictor, DEFAULT, path, 1.0, rng, settings)
+    paper = build_monitor(parse_method("vo-mpc"), predictor, DEFAULT, path, 1.0, rng, settings)
+    assert risk.settings.release_horizontal_m == settings.risk_mpc.plan_separation_m == 160.0
+    assert paper.settings.release_horizontal_m == 0.0
+    # Off, none of it is in a campaign's fingerprint (earlier folders resume); on, it is.
+    plain = CampaignSettings().fingerprint()["simulation"]
+    assert "vertical_pass_m" not in plain["risk_mpc"]
+    assert "release_horizontal_m" not in plain["monitor"]
+    on = CampaignSettings(simulation=settings).fingerprint()["simulation"]["risk_mpc"]
+    assert (on["vertical_pass_m"], on["vertical_rule"]) == (40.0, "fallback")
+
+
 def test_only_risk_mpc_takes_the_near_term_and_the_immediate_alert() -> None:
     # The paper's methods keep the predictor's forecast and the plain threshold, so that
     # Table 3 stays the paper's reading; risk-mpc's monitor gets both of its settings.

@@ -58,7 +58,7 @@ from muas.simulation.scenario_file import Scenario
 from muas.simulation.sensors import SENSOR_NAMES, sensor_from_name
 from muas.simulation.suites import check_suite_name, traffic_suite
 from muas.simulation.table3 import TABLE3_COLUMNS
-from muas.simulation.wiring import nmac_alerting, with_tdc
+from muas.simulation.wiring import nmac_alerting, vertical_passes, with_tdc
 
 _CAMPAIGN = CampaignSettings()
 
@@ -87,17 +87,33 @@ _RISK_VOLUME_OPTION = click.option(
 )
 """``--risk-volume``, shared by ``simulate`` and ``campaign``."""
 
+_VERTICAL_PASS_OPTION = click.option(
+    "--vertical-pass",
+    type=click.Choice(["off", "fallback", "cheapest"]),
+    default="off",
+    show_default=True,
+    help="Whether risk-mpc's plan may pass 40 m above or below the intruder instead of "
+    "turning aside: off (aside only), fallback (when aside falls short of its separation) "
+    "or cheapest (whichever of aside, above and below keeps it at the least cost; never "
+    "through the intruder's altitude, never under 15 m). docs/evaluation.md.",
+)
+"""``--vertical-pass``, shared by ``simulate`` and ``campaign``."""
 
-def _loop_settings(spread: str, risk_volume: str) -> SimulationSettings:
-    """The loop's settings from ``--spread`` and ``--risk-volume``."""
+
+def _loop_settings(spread: str, risk_volume: str, vertical_pass: str = "off") -> SimulationSettings:
+    """The loop's settings from ``--spread``, ``--risk-volume`` and ``--vertical-pass``."""
     kind = check_spread_kind(spread.strip())
     if risk_volume == "sphere":
-        return SimulationSettings(prior_spread=kind)
-    if kind not in ("averaged", "per-window-hv"):
+        settings = SimulationSettings(prior_spread=kind)
+    elif kind not in ("averaged", "per-window-hv"):
         raise MuasInputError(
             f"--risk-volume nmac uses the per-window-hv spread; --spread {kind} contradicts it"
         )
-    return nmac_alerting()
+    else:
+        settings = nmac_alerting()
+    if vertical_pass == "off":
+        return settings
+    return vertical_passes(settings, vertical_pass)  # type: ignore[arg-type]
 
 
 def default_scenario() -> Scenario:
@@ -146,6 +162,7 @@ def default_scenario() -> Scenario:
 )
 @_SPREAD_OPTION
 @_RISK_VOLUME_OPTION
+@_VERTICAL_PASS_OPTION
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Run folder.")
 def simulate(
     scenario: Path | None,
@@ -159,6 +176,7 @@ def simulate(
     fault_kind: str | None,
     spread: str,
     risk_volume: str,
+    vertical_pass: str,
     out: Path,
 ) -> None:
     """Fly one encounter closed-loop and draw the avoidance (like the paper's Figure 12).
@@ -180,7 +198,7 @@ def simulate(
     if not (math.isfinite(sigma) and 0 <= sigma <= 100):
         raise MuasInputError(f"--noise must be in [0, 100] m, got {sigma}")
     run_seed = chosen.seed if seed is None else seed
-    settings = _loop_settings(spread, risk_volume)
+    settings = _loop_settings(spread, risk_volume, vertical_pass)
     predictor = in_loop_predictor(parsed, model_dir, settings.prior_spread)
     record = simulate_run(
         chosen.encounter,
@@ -409,6 +427,7 @@ def write_campaign_outputs(
 )
 @_SPREAD_OPTION
 @_RISK_VOLUME_OPTION
+@_VERTICAL_PASS_OPTION
 @click.option("--fresh", is_flag=True, help="Discard finished runs in OUT and start again.")
 def campaign(
     encounters: int,
@@ -432,6 +451,7 @@ def campaign(
     faults: bool,
     spread: str,
     risk_volume: str,
+    vertical_pass: str,
     fresh: bool,
 ) -> None:
     """Run many randomised encounters per (noise, method) cell: Table 3 and the DAA table.
@@ -480,7 +500,7 @@ def campaign(
         method_list = ("none", *method_list)
         notes.append("`none` was added to the methods: risk ratios are over its runs")
         click.echo("added none to the methods: risk ratios need its runs")
-    simulation = with_tdc(_loop_settings(spread, risk_volume), trials=trials)
+    simulation = with_tdc(_loop_settings(spread, risk_volume, vertical_pass), trials=trials)
     settings = CampaignSettings(
         encounters=encounters,
         noise_levels=_floats(noise, "--noise"),

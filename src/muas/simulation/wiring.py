@@ -20,6 +20,7 @@ from muas.control import (
     UavModel,
     make_controller,
 )
+from muas.control.risk_mpc import VerticalRule
 from muas.prediction.base import Predictor
 from muas.prediction.priors import SpreadKind
 from muas.risk.tdc import Joint, Rule
@@ -161,3 +162,22 @@ def with_tdc(settings: SimulationSettings, **changes: Any) -> SimulationSettings
     """``settings`` with the monitor's TDC settings changed (e.g. ``trials=200``)."""
     monitor = settings.monitor
     return replace(settings, monitor=replace(monitor, tdc=replace(monitor.tdc, **changes)))
+
+
+VERTICAL_PASS_M = 40.0
+"""How far above or below the intruder ``vertical_passes()`` plans, m: past the NMAC
+volume's ±30.48 m by about what the tracking layer and the intruder's altitude noise take
+from a plan (as the 160 m plan separation is past its 152.4 m)."""
+
+
+def vertical_passes(
+    settings: SimulationSettings | None = None, rule: VerticalRule = "cheapest"
+) -> SimulationSettings:
+    """``settings`` with ``risk-mpc``'s plan free to pass ``VERTICAL_PASS_M`` above or below
+    the intruder as ``rule`` says (``RiskMpcSettings.vertical_rule``): the plan keeps the
+    outside of a cylinder (the plan separation across or 40 m above or below), the
+    tactical VO passes on the plan's side, and avoidance goes on until the intruder is
+    past the plan separation across. Measured in benchmarks/results (docs/evaluation.md)."""
+    settings = settings or SimulationSettings()
+    risk = replace(settings.risk_mpc, vertical_pass_m=VERTICAL_PASS_M, vertical_rule=rule)
+    return replace(settings, risk_mpc=risk)
