@@ -367,9 +367,10 @@ def test_passing_below_resolves_an_nmac_that_the_turn_left_127_m_across() -> Non
 
 def test_a_vertical_pass_keeps_off_the_ground_and_does_not_cross_the_intruder_s_altitude() -> None:
     settings = RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest")
-    # 10 m under an intruder at 40 m, below is the cheaper pass, but under 15 m: above.
-    plan, intruder, controller = _head_on_plan(settings, 30.0, 40.0)
-    free, _, _ = _head_on_plan(replace(settings, min_altitude_m=None), 30.0, 40.0)
+    # 20 m under an intruder at 50 m, below is the cheaper pass, but under 15 m: above,
+    # through its altitude (the ground closes the near side).
+    plan, intruder, controller = _head_on_plan(settings, 30.0, 50.0)
+    free, _, _ = _head_on_plan(replace(settings, min_altitude_m=None), 30.0, 50.0)
     assert free[:, 2].min() < 15.24  # what the floor prevents
     gap = plan[:, :3] - intruder
     near = np.hypot(gap[:, 0], gap[:, 1]) < 152.4

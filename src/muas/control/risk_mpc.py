@@ -121,9 +121,10 @@ class RiskMpcSettings:
     """See ``vertical_rule``, m."""
     no_crossing_m: float = 15.0
     """Where the aircraft are already this far apart vertically (m, the trackers'
-    estimates), a plan above or below passes on the side the UAV is on: it never climbs
-    or descends through the intruder's altitude (a forecast vertical rate, noisy over a
-    10 s window, had chosen the far side and the UAV crossed the intruder's level)."""
+    estimates), a plan above or below passes on the side the UAV is on: it does not climb
+    or descend through the intruder's altitude (a forecast vertical rate, noisy over a
+    10 s window, had chosen the far side and the UAV crossed the intruder's level) —
+    unless it is below and ``min_altitude_m`` closes that side: then it may climb past."""
     min_altitude_m: float | None = 15.24
     """The lowest altitude a plan below the intruder may reach (z of the frame: height
     above ground in the encounter-model suites; 15.24 m = 50 ft, the models' lower
@@ -510,13 +511,21 @@ class RiskMpcController:
         side = self._side
         kept = planner.memory()
         options = []
-        above = self._now_above
-        for face in (UP, DOWN):
-            if abs(above) >= self.risk.no_crossing_m and np.sign(above) != face[2]:
-                continue  # not through the intruder's altitude
+        above, floor = self._now_above, self.risk.min_altitude_m
+        # Not through the intruder's altitude where the aircraft are already apart
+        # vertically: the side the UAV is on first; the other only where the ground
+        # closes it (a UAV low under the intruder may climb past it).
+        faces = [UP, DOWN]
+        if abs(above) >= self.risk.no_crossing_m:
+            faces = [UP, DOWN] if above > 0 else [DOWN, UP]
+        grounded = False
+        for face in faces:
+            crossing = abs(above) >= self.risk.no_crossing_m and np.sign(above) != face[2]
+            if crossing and not grounded:
+                continue
             candidate = plan(face, guess)
-            floor = self.risk.min_altitude_m
             if face[2] < 0 and floor is not None and candidate.plan_states[:, 2].min() < floor:
+                grounded = True
                 continue  # not into the ground
             options.append((short(candidate), candidate, face, planner.memory()))
         if first and rule == "cheapest":
