@@ -124,7 +124,8 @@ class RiskMpcSettings:
     estimates), a plan above or below passes on the side the UAV is on: it does not climb
     or descend through the intruder's altitude (a forecast vertical rate, noisy over a
     10 s window, had chosen the far side and the UAV crossed the intruder's level) —
-    unless it is below and ``min_altitude_m`` closes that side: then it may climb past."""
+    unless it is below, less than ``vertical_pass_m`` above ``min_altitude_m``: then the
+    ground closes that side and it may climb past."""
     min_altitude_m: float | None = 15.24
     """The lowest altitude a plan below the intruder may reach (z of the frame: height
     above ground in the encounter-model suites; 15.24 m = 50 ft, the models' lower
@@ -356,6 +357,8 @@ class RiskMpcController:
         """Plans followed that were made from the nominal path (``replan_shortfall_m``)."""
         self._now_above = 0.0
         """The UAV's height above the intruder at the latest plan, m (trackers' estimates)."""
+        self._now_z = 0.0
+        """The UAV's altitude at the latest plan, m (its tracker's estimate)."""
         self.vertical_passes = 0
         """Times the plan's side became above or below the intruder (``vertical_rule``)."""
 
@@ -401,6 +404,7 @@ class RiskMpcController:
         need = self.settings.d_min_m + margin
         need_vertical = self._vertical_need(forecast, query, offsets)
         self._now_above = float(problem.state[2] - intruder[0, 2])
+        self._now_z = float(problem.state[2])
 
         def plan(side: FloatArray, around: FloatArray) -> ControlResult:
             if need_vertical is not None and _is_vertical(side):
@@ -513,19 +517,19 @@ class RiskMpcController:
         options = []
         above, floor = self._now_above, self.risk.min_altitude_m
         # Not through the intruder's altitude where the aircraft are already apart
-        # vertically: the side the UAV is on first; the other only where the ground
-        # closes it (a UAV low under the intruder may climb past it).
-        faces = [UP, DOWN]
-        if abs(above) >= self.risk.no_crossing_m:
-            faces = [UP, DOWN] if above > 0 else [DOWN, UP]
-        grounded = False
-        for face in faces:
+        # vertically, unless the ground closes the side the UAV is on: a UAV less than
+        # the vertical pass above the floor, under the intruder, may climb past it. (Not
+        # judged from the plan below reaching the floor: that follows the intruder's
+        # forecast vertical rate, noisy over a 10 s window, and sent a UAV 44 m above
+        # the floor up through the intruder's level.)
+        height = self.risk.vertical_pass_m or 0.0
+        grounded = floor is not None and self._now_z - floor < height
+        for face in (UP, DOWN):
             crossing = abs(above) >= self.risk.no_crossing_m and np.sign(above) != face[2]
-            if crossing and not grounded:
+            if crossing and not (grounded and face[2] > 0):
                 continue
             candidate = plan(face, guess)
             if face[2] < 0 and floor is not None and candidate.plan_states[:, 2].min() < floor:
-                grounded = True
                 continue  # not into the ground
             options.append((short(candidate), candidate, face, planner.memory()))
         if first and rule == "cheapest":
