@@ -105,10 +105,12 @@ class RiskMpcSettings:
     vertical_pass_m: float | None = None
     """Vertical separation of a plan that passes above or below the intruder, m (before a
     margin from the forecast's vertical spread, capped at ``max_margin_m`` scaled by
-    ``vertical_pass_m / plan_separation_m``). None: the plan passes to a side only (the
-    behaviour before). With a value, the plan keeps the outside of a cylinder instead of
-    a sphere — ``plan_separation_m`` across or this much above or below, what an NMAC
-    needs (500 ft across, ±100 ft) — and passes above or below as ``vertical_rule`` says."""
+    ``vertical_pass_m / plan_separation_m``; where the margin one step ahead is already
+    past that cap, the intruder's altitude is not known well enough and no plan passes
+    above or below). None: the plan passes to a side only (the behaviour before). With a
+    value, the plan keeps the outside of a cylinder instead of a sphere —
+    ``plan_separation_m`` across or this much above or below, what an NMAC needs (500 ft
+    across, ±100 ft) — and passes above or below as ``vertical_rule`` says."""
     vertical_rule: VerticalRule = "fallback"
     """When the plan passes above or below (with ``vertical_pass_m``): ``fallback``, when
     the plan on the horizontal side falls short of its separation by more than
@@ -359,6 +361,8 @@ class RiskMpcController:
         """The UAV's height above the intruder at the latest plan, m (trackers' estimates)."""
         self._now_z = 0.0
         """The UAV's altitude at the latest plan, m (its tracker's estimate)."""
+        self._altitude_known = True
+        """Whether the latest forecast's vertical spread allows a pass above or below."""
         self.vertical_passes = 0
         """Times the plan's side became above or below the intruder (``vertical_rule``)."""
 
@@ -492,6 +496,11 @@ class RiskMpcController:
         spread = np.interp(query, offsets, sigma)[1:]
         scale = height / max(self.risk.plan_separation_m, self.settings.d_min_m)
         low, high = self.risk.min_margin_m * scale, self.risk.max_margin_m * scale
+        # A pass above or below needs the intruder's altitude known now: where the margin
+        # at the first step is already past its cap, no plan goes above or below (ADS-B's
+        # geometric altitude, GVA 2: σ 23 m, z·σ 38 m against a 15 m cap; passed 40 m
+        # above or below it, 3 more NMACs in 1 000).
+        self._altitude_known = bool(self._z * spread[0] <= high)
         need: FloatArray = height + np.clip(self._z * spread, low, high)
         return need
 
@@ -510,6 +519,8 @@ class RiskMpcController:
         rule, tolerance = self.risk.vertical_rule, self.risk.vertical_shortfall_m
         shortfall = short(result)
         if not ((first and rule == "cheapest") or shortfall > tolerance):
+            return result
+        if not self._altitude_known:
             return result
         assert self._side is not None
         side = self._side
