@@ -243,6 +243,7 @@ def _head_on_plan(
     altitude_m: float = 300.0,
     intruder_altitude_m: float = 300.0,
     intruder_climb_mps: float = 0.0,
+    vertical_spread_m: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, RiskMpcController]:
     """The strategic plan (21, 6) against a narrow (1 m spread) head-on forecast that meets
     the UAV 18 s ahead, with the forecast (21, 3)."""
@@ -253,8 +254,9 @@ def _head_on_plan(
     offsets = np.arange(21) * 1.0
     start = np.array([1350.0, 0.0, intruder_altitude_m])
     intruder = start + offsets[:, None] * np.array([-50.0, 0.0, intruder_climb_mps])
+    vertical = None if vertical_spread_m is None else np.full(21, vertical_spread_m)
     forecast = IntruderForecast(
-        0.0, 1.0, intruder, np.ones(21), _reference(state[:3], state[3:], 1.0, 20)
+        0.0, 1.0, intruder, np.ones(21), _reference(state[:3], state[3:], 1.0, 20), vertical
     )
     near = intruder[0] + np.arange(model.horizon + 1)[:, None] * model.dt_s * [-50.0, 0, 0]
     controller.solve(
@@ -284,6 +286,19 @@ def test_a_plan_may_pass_above_or_below_where_that_costs_less_than_a_turn() -> N
     off_path = np.linalg.norm(vertical[:, :3] - nominal[:, :3], axis=1)
     assert off_path.max() < 70.0  # against the side's 160 m and more
     assert np.linalg.norm(side[:, :3] - nominal[:, :3], axis=1).max() > 150.0
+    # The intruder's altitude known to 5 m: above or below with a margin of 1.64 · 5 m;
+    # to 23 m (ADS-B's geometric altitude, GVA 2): not above or below at all.
+    known, intruder, controller = _head_on_plan(
+        RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest"), vertical_spread_m=5.0
+    )
+    gap = known[:, :3] - intruder
+    assert controller.vertical_passes == 1
+    assert np.all(np.abs(gap[np.hypot(gap[:, 0], gap[:, 1]) < 152.4, 2]) >= 40.0 + 1.64 * 5)
+    unknown, _, controller = _head_on_plan(
+        RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest"), vertical_spread_m=23.0
+    )
+    assert controller.vertical_passes == 0
+    np.testing.assert_array_equal(unknown, side)
     # ``fallback``: the side keeps its separation, so the plan is the side's, exactly.
     fallback, _, controller = _head_on_plan(RiskMpcSettings(vertical_pass_m=40.0))
     assert controller.vertical_passes == 0
