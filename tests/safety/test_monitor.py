@@ -325,17 +325,3 @@ def test_avoidance_goes_on_while_the_intruder_is_beside() -> None:
     assert all(mode == "avoid" for mode in held[plain.index("avoid") : first_release + 50])
     with pytest.raises(MuasInputError, match="release_horizontal_m"):
         MonitorSettings(release_horizontal_m=-1.0)
-
-
-def test_a_per_axis_sensor_error_joins_each_spread_column_apart() -> None:
-    # ADS-B: σ 37.8 m across (NACp 8), 23 m up (GVA 2). With its own vertical column the
-    # forecast takes each apart, not their mean (33.6 m) on both.
-    spy = ForecastSpy()
-    predictor = physical_predictor("blend", "per-window-hv")
-    settings = MonitorSettings(intruder_sigma_m=(37.8, 37.8, 23.0))
-    _head_on(SafetyMonitor(DEFAULT, PATH, predictor, spy, settings), steps=200)  # type: ignore[arg-type]
-    last = spy.forecasts[-1]
-    assert last.vertical_spread_m is not None
-    assert np.all(last.spread_m >= 37.8)
-    assert np.all(last.vertical_spread_m >= 23.0)
-    assert last.vertical_spread_m[0] < 30.0  # the mean's 33.6 m would be more

@@ -407,6 +407,8 @@ class RiskMpcController:
             self._side = plan_side(reference, intruder, step, self.risk)
         need = self.settings.d_min_m + margin
         need_vertical = self._vertical_need(forecast, query, offsets)
+        if not self._altitude_known:
+            need_vertical = None  # the side-only planner's plan, exactly
         self._now_above = float(problem.state[2] - intruder[0, 2])
         self._now_z = float(problem.state[2])
 
@@ -497,9 +499,10 @@ class RiskMpcController:
         scale = height / max(self.risk.plan_separation_m, self.settings.d_min_m)
         low, high = self.risk.min_margin_m * scale, self.risk.max_margin_m * scale
         # A pass above or below needs the intruder's altitude known now: where the margin
-        # at the first step is already past its cap, no plan goes above or below (ADS-B's
-        # geometric altitude, GVA 2: σ 23 m, z·σ 38 m against a 15 m cap; passed 40 m
-        # above or below it, 3 more NMACs in 1 000).
+        # one step ahead is already past its cap, no plan goes above or below and the plan
+        # is the side-only planner's (ADS-B's geometric altitude, GVA 2: σ 23 m, and the
+        # monitor's per-axis mean 33.6 m, z·σ ≥ 38 m against a 15 m cap; passing 40 m
+        # above or below it: NMAC 7 → 9 in 1 000).
         self._altitude_known = bool(self._z * spread[0] <= high)
         need: FloatArray = height + np.clip(self._z * spread, low, high)
         return need
@@ -519,8 +522,6 @@ class RiskMpcController:
         rule, tolerance = self.risk.vertical_rule, self.risk.vertical_shortfall_m
         shortfall = short(result)
         if not ((first and rule == "cheapest") or shortfall > tolerance):
-            return result
-        if not self._altitude_known:
             return result
         assert self._side is not None
         side = self._side

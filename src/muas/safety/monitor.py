@@ -224,15 +224,11 @@ class SafetyMonitor:
         self.estimator: RiskEstimator = estimator or TdcEstimator(s.tdc)
         self.alerting: AlertRule = alerting or ThresholdAlert(s.tdc.alert_threshold)
         sigma = s.intruder_sigma_m if s.sensor_error_in_risk else None
-        # Per-axis mean variance: the cones are round, the error need not be. A spread with
-        # its own vertical column (per-window-hv) takes the horizontal axes' mean and the
-        # vertical variance apart (ADS-B: NACp 8 σ 37.8 m across, GVA 2 σ 23 m up).
+        # Per-axis mean variance: the cones are round, the error need not be. Also on both
+        # columns of a per-window-hv spread: taking them apart (ADS-B: σ 37.8 m across,
+        # 23 m up, against the mean's 33.6 m on both) was measured worse on 1 000
+        # encounter-model encounters (NMAC 7 → 10, alerts later: docs/evaluation.md).
         self._sensor_var = 0.0 if sigma is None else float(np.mean(np.square(sigma)))
-        self._sensor_var_hv = (
-            np.zeros(2)
-            if sigma is None
-            else np.array([np.mean(np.square(sigma[:2])), float(sigma[2]) ** 2])
-        )
         ratio = predictor.step_s / model.dt_s
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise MuasInputError(
@@ -307,8 +303,7 @@ class SafetyMonitor:
             path = self._near_term(path)
         if self._sensor_var > 0.0:
             rmse = rmse.copy()
-            added = self._sensor_var if rmse.ndim == 2 else self._sensor_var_hv
-            rmse[1] = np.sqrt(rmse[1] ** 2 + added)
+            rmse[1] = np.sqrt(rmse[1] ** 2 + self._sensor_var)
         estimate = self.estimator.estimate(path[:1], rmse[:1], path[1:], rmse[1:], self.rng)
         if not (np.isfinite(estimate.p_step[0]) and np.isfinite(estimate.p_total[0])):
             return self._forecast_failed()
