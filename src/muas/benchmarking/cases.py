@@ -282,9 +282,11 @@ def _simulation_step(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
     }
 
 
-def _risk_mpc_case(encounter_name: str) -> BenchCase:
+def _risk_mpc_case(encounter_name: str, vertical: bool = False) -> BenchCase:
     """``risk-mpc``'s decision time in the closed loop (its strategic plans need the
-    monitor's forecasts, which the controllers' own test bench does not make)."""
+    monitor's forecasts, which the controllers' own test bench does not make); with
+    ``vertical``, NMAC alerting and plans free to pass above or below
+    (``vertical_passes(nmac_alerting())``: three strategic QPs at a conflict's first plan)."""
 
     def setup(quick: bool) -> tuple[Operation, Mapping[str, Any]]:
         from muas.control.scenarios import standard_encounter
@@ -301,11 +303,14 @@ def _risk_mpc_case(encounter_name: str) -> BenchCase:
             scenario.intruder.positions(t),
             0.1,
         )
-        predictor = physical_predictor("ctr")
+        from muas.simulation.wiring import SimulationSettings, nmac_alerting, vertical_passes
+
+        settings = vertical_passes(nmac_alerting()) if vertical else SimulationSettings()
+        predictor = physical_predictor("ctr", settings.prior_spread)
         method = parse_method("risk-mpc")
 
         def operation() -> object:
-            record = simulate(encounter, method, predictor, 1.0, 0)
+            record = simulate(encounter, method, predictor, 1.0, 0, settings)
             times: FloatArray = record.solve_time_s[np.isfinite(record.solve_time_s)]
             return times
 
@@ -314,12 +319,14 @@ def _risk_mpc_case(encounter_name: str) -> BenchCase:
             "encounter": encounter_name,
             "noise_sigma_m": 1.0,
             "predictor": "ctr",
+            "settings": "vertical_passes(nmac_alerting())" if vertical else "default",
             "note": "per avoidance step: strategic replan (1 s x 20 s QP) when a forecast is "
             "new, then the tactical VO-MPC",
         }
 
+    name = "risk-mpc-vertical" if vertical else "risk-mpc"
     return BenchCase(
-        f"control.risk-mpc.osqp.{encounter_name}",
+        f"control.{name}.osqp.{encounter_name}",
         setup,
         repeats=2,
         quick_repeats=1,
@@ -419,6 +426,7 @@ def all_cases() -> list[BenchCase]:
             for encounter in ("head-on", "crossing")
         ],
         *[_risk_mpc_case(encounter) for encounter in ("head-on", "crossing")],
+        *[_risk_mpc_case(encounter, vertical=True) for encounter in ("head-on", "crossing")],
         BenchCase(
             "simulation.step",
             _simulation_step,
