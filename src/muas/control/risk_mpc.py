@@ -28,6 +28,10 @@ path, and the side may change once: ``RiskMpcSettings.replan_shortfall_m``):
 behind a crossing intruder (on the side it comes from, −v̂_B), to the right
 in head-on and overtaking geometries (crossing angle within ``head_on_deg`` of
 0° or 180°), where passing behind is not possible.
+With ``RiskMpcSettings.vertical_pass_m`` the plan may also pass above or below the
+intruder (the NMAC volume is 500 ft across but only ±100 ft high): it then keeps the
+outside of a cylinder, and ``vertical_rule`` says when it takes the vertical way out
+(docs/simulation.md, "Passing above or below").
 Both layers are convex QPs (OSQP), or the same problems with IPOPT as the
 reference.
 """
@@ -407,8 +411,9 @@ class RiskMpcController:
             self._side = plan_side(reference, intruder, step, self.risk)
         need = self.settings.d_min_m + margin
         need_vertical = self._vertical_need(forecast, query, offsets)
-        if not self._altitude_known:
-            need_vertical = None  # the side-only planner's plan, exactly
+        if not self._altitude_known and not _is_vertical(self._side):
+            need_vertical = None  # the side-only planner's plan, exactly (a pass above or
+            # below already made keeps its rows)
         self._now_above = float(problem.state[2] - intruder[0, 2])
         self._now_z = float(problem.state[2])
 
