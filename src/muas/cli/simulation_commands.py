@@ -15,6 +15,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from muas.cli.progress import progress_bar
+from muas.control.risk_mpc import VerticalRule
 from muas.data import read_table, write_table
 from muas.data.io import atomic_directory, atomic_path, check_output_directory
 from muas.data.table import TrajectoryTable
@@ -111,9 +112,10 @@ def _loop_settings(spread: str, risk_volume: str, vertical_pass: str = "off") ->
         )
     else:
         settings = nmac_alerting()
+    rules: dict[str, VerticalRule] = {"fallback": "fallback", "cheapest": "cheapest"}
     if vertical_pass == "off":
         return settings
-    return vertical_passes(settings, vertical_pass)  # type: ignore[arg-type]
+    return vertical_passes(settings, rules[vertical_pass])
 
 
 def default_scenario() -> Scenario:

@@ -94,8 +94,8 @@ class VoSideMemory:
 
     def hold(self, side: FloatArray) -> None:
         """Take ``side`` (3,) as the conflict's side now (a planner above this layer chose
-        it): the next rows lean to it, projected ⟂ the line of sight, until the lean has
-        been clearly against it for ``flip_steps`` steps (held again each step, never)."""
+        it): the next rows lean to it, projected ⟂ the line of sight, and it flips only as
+        a remembered side does (a caller that holds it at every step keeps it throughout)."""
         self._side = np.asarray(side, dtype=float).copy()
         self._against = 0
 
