@@ -199,20 +199,19 @@ def test_the_margin_floor_widens_a_plan_around_a_narrow_forecast() -> None:
         RiskMpcSettings(min_margin_m=80.0)
 
 
-def _encounter_model_run(index: int, risk: RiskMpcSettings) -> dict[str, float]:
+def _encounter_model_run(index: int, risk: RiskMpcSettings, nmac: bool = False) -> dict[str, float]:
     """risk-mpc's run of one encounter of the encounter-model suite, as a campaign flies it
-    (σ = 2 m, seed 0, 1000 trials)."""
-    from dataclasses import replace
-
+    (σ = 2 m, seed 0, 1000 trials); ``nmac``: ``risk-mpc:blend`` with NMAC alerting
+    (``nmac_alerting()``) instead of ``risk-mpc`` with the defaults."""
     from muas.simulation.campaign import CampaignSettings, make_tasks, run_task
     from muas.simulation.suites import traffic_suite
-    from muas.simulation.wiring import SimulationSettings, with_tdc
+    from muas.simulation.wiring import SimulationSettings, nmac_alerting, with_tdc
 
-    simulation = replace(SimulationSettings(), risk_mpc=risk)
+    simulation = replace(nmac_alerting() if nmac else SimulationSettings(), risk_mpc=risk)
     settings = CampaignSettings(
         encounters=index + 1,
         noise_levels=(2.0,),
-        methods=("risk-mpc",),
+        methods=("risk-mpc:blend" if nmac else "risk-mpc",),
         seed=0,
         simulation=with_tdc(simulation, trials=1000),
         suite=traffic_suite("encounter-model", None),
@@ -343,37 +342,15 @@ def test_a_held_vo_side_leans_the_rows_to_the_planner_s_side() -> None:
     np.testing.assert_allclose(np.sum(sides * position, axis=1), 0.0, atol=1e-9)
 
 
-def _nmac_alerting_run(index: int, risk: RiskMpcSettings) -> dict[str, float]:
-    """``risk-mpc:blend``'s run of one encounter-model encounter with NMAC alerting
-    (``nmac_alerting()``), as a campaign flies it (σ = 2 m, seed 0, 1000 trials)."""
-    from dataclasses import replace
-
-    from muas.simulation.campaign import CampaignSettings, make_tasks, run_task
-    from muas.simulation.suites import traffic_suite
-    from muas.simulation.wiring import nmac_alerting, with_tdc
-
-    simulation = replace(nmac_alerting(), risk_mpc=risk)
-    settings = CampaignSettings(
-        encounters=index + 1,
-        noise_levels=(2.0,),
-        methods=("risk-mpc:blend",),
-        seed=0,
-        simulation=with_tdc(simulation, trials=1000),
-        suite=traffic_suite("encounter-model", None),
-        risk_ratios=False,
-    )
-    (task,) = [t for t in make_tasks(settings, None) if t.index == index]
-    row = run_task(task)
-    return {key: float(row[key]) for key in ("nmac", "min_separation_h_m", "max_deviation_m")}
-
-
 def test_passing_below_resolves_an_nmac_that_the_turn_left_127_m_across() -> None:
     # Encounter-model encounter 937: a 132° crossing alerted 14.7 s ahead. Turning behind,
     # the UAV passed 127 m across, level with the intruder (an NMAC), after 498 m of
     # deviation; planned below it, and with the tactical VO held to the same side, it
     # passes clear and leaves its path by far less.
-    turned = _nmac_alerting_run(937, RiskMpcSettings())
-    below = _nmac_alerting_run(937, RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest"))
+    turned = _encounter_model_run(937, RiskMpcSettings(), nmac=True)
+    below = _encounter_model_run(
+        937, RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest"), nmac=True
+    )
     assert turned["nmac"]
     assert 100.0 < turned["min_separation_h_m"] < 152.4
     assert not below["nmac"]
