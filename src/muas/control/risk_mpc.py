@@ -42,7 +42,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 from scipy.stats import norm
@@ -62,7 +62,7 @@ from muas.errors import MuasInputError
 from muas.types import FloatArray
 
 VerticalRule = Literal["fallback", "cheapest"]
-VERTICAL_RULES: tuple[str, ...] = ("fallback", "cheapest")
+VERTICAL_RULES: tuple[str, ...] = get_args(VerticalRule)
 
 
 @dataclass(frozen=True)
@@ -361,12 +361,6 @@ class RiskMpcController:
         """Times the plan's side changed (``RiskMpcSettings.replan_shortfall_m``)."""
         self.fresh_plans = 0
         """Plans followed that were made from the nominal path (``replan_shortfall_m``)."""
-        self._now_above = 0.0
-        """The UAV's height above the intruder at the latest plan, m (trackers' estimates)."""
-        self._now_z = 0.0
-        """The UAV's altitude at the latest plan, m (its tracker's estimate)."""
-        self._altitude_known = True
-        """Whether the latest forecast's vertical spread allows a pass above or below."""
         self.vertical_passes = 0
         """Times the plan's side became above or below the intruder (``vertical_rule``)."""
 
@@ -410,12 +404,11 @@ class RiskMpcController:
             # changed at most once, by ``replan_shortfall_m``.
             self._side = plan_side(reference, intruder, step, self.risk)
         need = self.settings.d_min_m + margin
-        need_vertical = self._vertical_need(forecast, query, offsets)
-        if not self._altitude_known and not _is_vertical(self._side):
+        vertical = self._vertical_need(forecast, query, offsets)
+        need_vertical = None if vertical is None else vertical[0]
+        if vertical is not None and not vertical[1] and not _is_vertical(self._side):
             need_vertical = None  # the side-only planner's plan, exactly (a pass above or
             # below already made keeps its rows)
-        self._now_above = float(problem.state[2] - intruder[0, 2])
-        self._now_z = float(problem.state[2])
 
         def plan(side: FloatArray, around: FloatArray) -> ControlResult:
             if need_vertical is not None and _is_vertical(side):
@@ -478,7 +471,11 @@ class RiskMpcController:
                         result, kept = other, planner.memory()
                 planner.restore(kept)  # the planner as the chosen plan left it
         if need_vertical is not None and not _is_vertical(self._side) and self.vertical_passes == 0:
-            result = self._maybe_vertical(result, first, plan, short, guess, reference, planner)
+            altitude = float(problem.state[2])
+            above = altitude - float(intruder[0, 2])
+            result = self._maybe_vertical(
+                result, first, plan, short, guess, reference, planner, above, altitude
+            )
         self.plans += 1
         self.plan_fallbacks += int(result.fallback)
         if result.status == "escape":
@@ -489,11 +486,12 @@ class RiskMpcController:
 
     def _vertical_need(
         self, forecast: IntruderForecast, query: FloatArray, offsets: FloatArray
-    ) -> FloatArray | None:
+    ) -> tuple[FloatArray, bool] | None:
         """The vertical separation (H,) a plan above or below keeps at steps 1..H, m: the
         ``vertical_pass_m`` and a margin z·σ_z from the forecast's vertical spread (its
         per-axis one where it has none), kept within the horizontal margin's bounds scaled
-        like the volume; None without ``vertical_pass_m``."""
+        like the volume; and whether the intruder's altitude is known well enough for such
+        a pass. None without ``vertical_pass_m``."""
         height = self.risk.vertical_pass_m
         if height is None:
             return None
@@ -508,9 +506,9 @@ class RiskMpcController:
         # is the side-only planner's (ADS-B's geometric altitude, GVA 2: σ 23 m, and the
         # monitor's per-axis mean 33.6 m, z·σ ≥ 38 m against a 15 m cap; passing 40 m
         # above or below it: NMAC 7 → 9 in 1 000).
-        self._altitude_known = bool(self._z * spread[0] <= high)
+        known = bool(self._z * spread[0] <= high)
         need: FloatArray = height + np.clip(self._z * spread, low, high)
-        return need
+        return need, known
 
     def _maybe_vertical(
         self,
@@ -521,9 +519,13 @@ class RiskMpcController:
         guess: FloatArray,
         reference: FloatArray,
         planner: PlanningController,
+        above: float,
+        altitude: float,
     ) -> ControlResult:
         """The plan above or below the intruder instead of ``result`` (the horizontal side's),
-        as ``RiskMpcSettings.vertical_rule`` says; the side is then kept (changed once)."""
+        as ``RiskMpcSettings.vertical_rule`` says; the side is then kept (changed once).
+        ``above``: the UAV's height above the intruder now, ``altitude`` its own, m (the
+        trackers' estimates)."""
         rule, tolerance = self.risk.vertical_rule, self.risk.vertical_shortfall_m
         shortfall = short(result)
         if not ((first and rule == "cheapest") or shortfall > tolerance):
@@ -532,7 +534,7 @@ class RiskMpcController:
         side = self._side
         kept = planner.memory()
         options = []
-        above, floor = self._now_above, self.risk.min_altitude_m
+        floor = self.risk.min_altitude_m
         # Not through the intruder's altitude where the aircraft are already apart
         # vertically, unless the ground closes the side the UAV is on: a UAV less than
         # the vertical pass above the floor, under the intruder, may climb past it. (Not
@@ -540,7 +542,7 @@ class RiskMpcController:
         # forecast vertical rate, noisy over a 10 s window, and sent a UAV 44 m above
         # the floor up through the intruder's level.)
         height = self.risk.vertical_pass_m or 0.0
-        grounded = floor is not None and self._now_z - floor < height
+        grounded = floor is not None and altitude - floor < height
         for face in (UP, DOWN):
             crossing = abs(above) >= self.risk.no_crossing_m and np.sign(above) != face[2]
             if crossing and not (grounded and face[2] > 0):
