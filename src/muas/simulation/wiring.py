@@ -109,6 +109,7 @@ def build_monitor(
     alerting: AlertRule | None = None
     if method.controller == "risk-mpc":
         controller = RiskMpcController(model, solver, settings.avoidance, settings.risk_mpc)
+        controller.prepare(predictor.step_s, predictor.horizon)
         tdc = replace(
             monitor_settings.tdc, rule=settings.risk_mpc_rule, joint=settings.risk_mpc_joint
         )
