@@ -437,11 +437,6 @@ class RiskMpcController:
                 # Normals: from the intruder to the guess, biased to the side by the
                 # separation needed, so that near the closest approach they point to it.
                 direction = around - intruder[1:] + side * need[:, None]
-                if need_vertical is not None:
-                    # The cylinder's side: horizontal rows (the sphere's 3-D normals moved
-                    # the UAV vertically, towards an intruder above or to 1 m above the
-                    # ground; the vertical pass is the plan above or below).
-                    direction[:, 2] = 0.0
                 normals = direction / np.maximum(np.linalg.norm(direction, axis=1), 1e-9)[:, None]
                 row_margin = margin
             return planner.solve(
