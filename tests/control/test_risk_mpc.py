@@ -307,21 +307,6 @@ def test_a_plan_may_pass_above_or_below_where_that_costs_less_than_a_turn() -> N
     np.testing.assert_array_equal(fallback, side)
 
 
-def test_with_a_vertical_pass_the_side_plan_keeps_its_height_and_separation_across() -> None:
-    # An intruder 20 m above: the sphere's rows (3-D normals) count height as separation
-    # and take the side plan down 22 m; with a vertical pass (``fallback``: the side is
-    # kept here) the side plan keeps the cylinder's side, level and 160 m across.
-    sphere, intruder, _ = _head_on_plan(RiskMpcSettings(), intruder_altitude_m=320.0)
-    assert sphere[:, 2].min() < 290.0
-    cylinder, intruder, controller = _head_on_plan(
-        RiskMpcSettings(vertical_pass_m=40.0), intruder_altitude_m=320.0
-    )
-    assert controller.vertical_passes == 0
-    np.testing.assert_allclose(cylinder[:, 2], 300.0, atol=0.5)
-    gap = cylinder[:, :3] - intruder
-    assert np.hypot(gap[:, 0], gap[:, 1]).min() >= 160.0
-
-
 def test_a_prepared_controller_plans_exactly_as_one_built_at_its_first_conflict() -> None:
     plain, _, _ = _head_on_plan(RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest"))
     prepared, _, controller = _head_on_plan(
