@@ -206,34 +206,69 @@ def test_simulate_with_the_nmac_risk_volume_alerts_and_resolves_the_head_on(
     tmp_path: Path,
 ) -> None:
     out = tmp_path / "run"
-    result = muas(
-        "simulate", "--method", "risk-mpc:blend", "--risk-volume", "nmac", "--out", str(out)
-    )
+    args = ("--method", "risk-mpc:blend", "--risk-volume", "nmac", "--vertical-pass", "off")
+    result = muas("simulate", *args, "--out", str(out))
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["success"] is True
+    assert metrics["separation_threshold_m"] == 152.4
     assert metrics["alert_time_s"] is not None
     assert metrics["min_separation_h_m"] > 152.4  # the plan keeps 160 m, past the NMAC radius
-    # Free to pass above or below, it passes over or under the intruder, off its path by a
-    # quarter as much.
+    # Free to pass above or below (``muas simulate``'s default: the best measured loop), it
+    # passes over or under the intruder, off its path by a quarter as much.
     above = tmp_path / "above"
-    result = muas(
-        "simulate",
-        "--method",
-        "risk-mpc:blend",
-        "--risk-volume",
-        "nmac",
-        "--vertical-pass",
-        "cheapest",
-        "--out",
-        str(above),
-    )
+    result = muas("simulate", "--out", str(above))
     assert result.returncode == 0, result.stderr
     vertical = json.loads((above / "metrics.json").read_text())
+    chosen = ("method", "predictor", "risk_volume", "spread", "vertical_pass")
+    assert [vertical[key] for key in chosen] == [
+        "risk-mpc:blend",
+        "blend",
+        "nmac",
+        "per-window-hv",
+        "cheapest",
+    ]
     assert vertical["nmac"] is False
     assert vertical["min_separation_h_m"] < 50.0
     assert vertical["min_separation_3d_m"] > 30.48
     assert vertical["max_deviation_m"] < 0.5 * metrics["max_deviation_m"]
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        # The paper's methods keep the paper's risk; an explicit spread or volume is kept.
+        (["--method", "vo-mpc"], ["vo-mpc", "ctr", "sphere", "averaged", "off", 40.0]),
+        (
+            ["--spread", "per-window"],
+            ["risk-mpc:blend", "blend", "sphere", "per-window", "off", 40.0],
+        ),
+        (
+            ["--risk-volume", "sphere"],
+            ["risk-mpc:blend", "blend", "sphere", "averaged", "off", 40.0],
+        ),
+        (
+            ["--vertical-pass", "fallback"],
+            ["risk-mpc:blend", "blend", "nmac", "per-window-hv", "fallback", 152.4],
+        ),
+    ],
+)
+def test_simulate_fills_the_options_left_out_with_the_best_measured_fitting_ones(
+    args: list[str], expected: list[object]
+) -> None:
+    from muas.cli.simulation_commands import simulate_loop
+    from muas.simulation.wiring import risk_tdc_settings
+
+    options = dict(zip(args[::2], args[1::2], strict=True))
+    parsed, settings, choices = simulate_loop(
+        options.get("--method"),
+        None,
+        options.get("--spread"),
+        options.get("--risk-volume"),
+        options.get("--vertical-pass"),
+    )
+    got = [parsed.name, parsed.predictor, *choices.values()]
+    assert [*got, risk_tdc_settings(parsed, settings).separation_m] == expected
 
 
 @pytest.mark.parametrize(

@@ -51,7 +51,7 @@ from muas.simulation.daa import (
 )
 from muas.simulation.encounters import Encounter
 from muas.simulation.faults import FAULT_KINDS, NO_FAULT, FaultSettings
-from muas.simulation.methods import in_loop_predictor
+from muas.simulation.methods import Method, in_loop_predictor
 from muas.simulation.metrics import WELL_CLEAR_NAMES
 from muas.simulation.provenance import DEFAULT_INTRUDER_SEED_OFFSET, check_intruders_unseen
 from muas.simulation.run import record_table
@@ -59,7 +59,12 @@ from muas.simulation.scenario_file import Scenario
 from muas.simulation.sensors import SENSOR_NAMES, sensor_from_name
 from muas.simulation.suites import check_suite_name, traffic_suite
 from muas.simulation.table3 import TABLE3_COLUMNS
-from muas.simulation.wiring import nmac_alerting, vertical_passes, with_tdc
+from muas.simulation.wiring import (
+    nmac_alerting,
+    risk_tdc_settings,
+    vertical_passes,
+    with_tdc,
+)
 
 _CAMPAIGN = CampaignSettings()
 
@@ -118,6 +123,38 @@ def _loop_settings(spread: str, risk_volume: str, vertical_pass: str = "off") ->
     return vertical_passes(settings, rules[vertical_pass])
 
 
+SIMULATE_METHOD = "risk-mpc:blend"
+"""``muas simulate``'s method without ``--method`` and ``--model-dir``: the loop measured
+best on every suite (with NMAC alerting and vertical passes, below), docs/evaluation.md."""
+
+
+def simulate_loop(
+    method: str | None,
+    model_dir: Path | None,
+    spread: str | None,
+    risk_volume: str | None,
+    vertical_pass: str | None,
+) -> tuple[Method, SimulationSettings, dict[str, str]]:
+    """``muas simulate``'s method and loop settings, each option left out taking the best
+    measured choice that fits the ones given: ``risk-mpc:blend`` (``risk-mpc`` with the
+    directory's predictor under ``--model-dir``); for ``risk-mpc`` with a physical
+    predictor, NMAC alerting with each forecast's own spreads and plans free to pass above
+    or below (``cheapest``); else the paper's 40 m sphere with the averaged spread and no
+    vertical pass. (``muas campaign`` keeps those as its defaults: its risk settings reach
+    every method's rows, and Table 3 is the paper's reading.) Returns the resolved method,
+    the settings and the choices made, by option name."""
+    name = method if method is not None else ("risk-mpc" if model_dir else SIMULATE_METHOD)
+    parsed = resolve_method(parse_method(name), model_dir)
+    physical = parsed.predictor is not None and not is_learned(parsed.predictor)
+    nmac_fits = parsed.controller == "risk-mpc" and physical and spread in (None, "per-window-hv")
+    volume = risk_volume or ("nmac" if nmac_fits else "sphere")
+    chosen_spread = spread or ("per-window-hv" if volume == "nmac" else "averaged")
+    vertical = vertical_pass or ("cheapest" if volume == "nmac" else "off")
+    settings = _loop_settings(chosen_spread, volume, vertical)
+    choices = {"risk_volume": volume, "spread": settings.prior_spread, "vertical_pass": vertical}
+    return parsed, settings, choices
+
+
 def default_scenario() -> Scenario:
     """SPEC §7's example: a head-on at 70 m/s closing, 5 m miss, 40 s, the default σ."""
     t = np.arange(401)[:, None] * 0.1
@@ -135,10 +172,10 @@ def default_scenario() -> Scenario:
 )
 @click.option(
     "--method",
-    default="risk-mpc",
-    show_default=True,
-    help=f"One of {', '.join(BASE_METHODS)} (vo-mpc is the paper's; risk-mpc the best "
-    "measured, docs/simulation.md), optionally :PREDICTOR.",
+    default=None,
+    help=f"One of {', '.join(BASE_METHODS)} (vo-mpc is the paper's), optionally :PREDICTOR. "
+    f"Default: {SIMULATE_METHOD}, the best measured (risk-mpc with the directory's "
+    "predictor under --model-dir); docs/evaluation.md.",
 )
 @click.option("--noise", type=float, default=None, help="Measurement σ (m); overrides the file.")
 @click.option("--seed", type=int, default=None, help="Noise seed; overrides the file.")
@@ -162,13 +199,30 @@ def default_scenario() -> Scenario:
     help=f"Inject one fault of this kind ({', '.join(FAULT_KINDS)}): start and duration "
     "drawn as in campaigns from the seed.",
 )
-@_SPREAD_OPTION
-@_RISK_VOLUME_OPTION
-@_VERTICAL_PASS_OPTION
+@click.option(
+    "--spread",
+    default=None,
+    help="As in muas campaign (averaged, per-window, per-window-hv). Default: per-window-hv "
+    "with the NMAC risk volume, else averaged.",
+)
+@click.option(
+    "--risk-volume",
+    type=click.Choice(["sphere", "nmac"]),
+    default=None,
+    help="As in muas campaign. Default: nmac for risk-mpc with a physical predictor (the "
+    "best measured), else sphere.",
+)
+@click.option(
+    "--vertical-pass",
+    type=click.Choice(["off", "fallback", "cheapest"]),
+    default=None,
+    help="As in muas campaign. Default: cheapest with the NMAC risk volume (the best "
+    "measured), else off.",
+)
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Run folder.")
 def simulate(
     scenario: Path | None,
-    method: str,
+    method: str | None,
     noise: float | None,
     seed: int | None,
     solver: str,
@@ -176,9 +230,9 @@ def simulate(
     sensor: str,
     faults: bool,
     fault_kind: str | None,
-    spread: str,
-    risk_volume: str,
-    vertical_pass: str,
+    spread: str | None,
+    risk_volume: str | None,
+    vertical_pass: str | None,
     out: Path,
 ) -> None:
     """Fly one encounter closed-loop and draw the avoidance (like the paper's Figure 12).
@@ -194,13 +248,12 @@ def simulate(
     check_output_directory(out, "metrics.json")
     sensor_settings = sensor_from_name(sensor.strip())
     fault_settings = simulate_faults(faults, fault_kind)
-    parsed = resolve_method(parse_method(method), model_dir)
+    parsed, settings, choices = simulate_loop(method, model_dir, spread, risk_volume, vertical_pass)
     chosen = default_scenario() if scenario is None else load_scenario(scenario)
     sigma = chosen.noise_sigma_m if noise is None else noise
     if not (math.isfinite(sigma) and 0 <= sigma <= 100):
         raise MuasInputError(f"--noise must be in [0, 100] m, got {sigma}")
     run_seed = chosen.seed if seed is None else seed
-    settings = _loop_settings(spread, risk_volume, vertical_pass)
     predictor = in_loop_predictor(parsed, model_dir, settings.prior_spread)
     record = simulate_run(
         chosen.encounter,
@@ -215,15 +268,16 @@ def simulate(
     )
     metrics = {
         "scenario": str(scenario) if scenario else "default head-on",
-        "method": method,
+        "method": parsed.name,
         "predictor": predictor.name,
+        **choices,
         "solver": solver,
         "noise_sigma_m": sigma,
         "seed": run_seed,
         "sensor": sensor_settings.name,
         "collision_distance_m": settings.collision_distance_m,
         "d_min_m": settings.avoidance.d_min_m,
-        "separation_threshold_m": settings.monitor.tdc.separation_m,
+        "separation_threshold_m": risk_tdc_settings(parsed, settings).separation_m,
         "unmitigated_miss_m": chosen.encounter.unmitigated_miss()[1],
         **record.metrics,
     }
@@ -239,7 +293,7 @@ def simulate(
             record.p_step,
             settings.monitor.tdc.alert_threshold,
             settings.collision_distance_m,
-            f"{method} · σ = {sigma:g} m · min 3-D separation "
+            f"{parsed.name} · σ = {sigma:g} m · min 3-D separation "
             f"{record.metrics['min_distance_3d_m']:.1f} m",
         )
         save_figure(figure, tmp / "avoidance.png")

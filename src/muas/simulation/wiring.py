@@ -23,7 +23,7 @@ from muas.control import (
 from muas.control.risk_mpc import VerticalRule
 from muas.prediction.base import Predictor
 from muas.prediction.priors import SpreadKind
-from muas.risk.tdc import Joint, Rule
+from muas.risk.tdc import Joint, Rule, TdcSettings
 from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
 from muas.safety.alerting import AlertFilterSettings, AlertRule, make_alert_rule
 from muas.simulation.methods import Method
@@ -87,6 +87,24 @@ class SimulationSettings:
     encounter-model traffic (``per-window``, :mod:`muas.prediction.spread`)."""
 
 
+def risk_tdc_settings(method: Method, settings: SimulationSettings) -> TdcSettings:
+    """The TDC settings of ``method``'s risk estimate: the monitor's, and for ``risk-mpc``
+    its own rule, joint event, conflict volume and look-ahead (``risk_mpc_*``)."""
+    tdc = settings.monitor.tdc
+    if method.controller != "risk-mpc":
+        return tdc
+    tdc = replace(tdc, rule=settings.risk_mpc_rule, joint=settings.risk_mpc_joint)
+    if settings.risk_mpc_separation_m is not None:
+        tdc = replace(tdc, separation_m=settings.risk_mpc_separation_m)
+    if settings.risk_mpc_vertical_separation_m is not None:
+        tdc = replace(tdc, vertical_separation_m=settings.risk_mpc_vertical_separation_m)
+    if settings.risk_mpc_joint_steps is not None:
+        tdc = replace(tdc, joint_steps=settings.risk_mpc_joint_steps)
+    if settings.risk_mpc_vertical_spread_scale != 1.0:
+        tdc = replace(tdc, vertical_spread_scale=settings.risk_mpc_vertical_spread_scale)
+    return tdc
+
+
 def build_monitor(
     method: Method,
     predictor: Predictor,
@@ -110,18 +128,7 @@ def build_monitor(
     if method.controller == "risk-mpc":
         controller = RiskMpcController(model, solver, settings.avoidance, settings.risk_mpc)
         controller.prepare(predictor.step_s, predictor.horizon)
-        tdc = replace(
-            monitor_settings.tdc, rule=settings.risk_mpc_rule, joint=settings.risk_mpc_joint
-        )
-        if settings.risk_mpc_separation_m is not None:
-            tdc = replace(tdc, separation_m=settings.risk_mpc_separation_m)
-        if settings.risk_mpc_vertical_separation_m is not None:
-            tdc = replace(tdc, vertical_separation_m=settings.risk_mpc_vertical_separation_m)
-        if settings.risk_mpc_joint_steps is not None:
-            tdc = replace(tdc, joint_steps=settings.risk_mpc_joint_steps)
-        if settings.risk_mpc_vertical_spread_scale != 1.0:
-            tdc = replace(tdc, vertical_spread_scale=settings.risk_mpc_vertical_spread_scale)
-        monitor_settings = replace(monitor_settings, tdc=tdc)
+        monitor_settings = replace(monitor_settings, tdc=risk_tdc_settings(method, settings))
         if settings.risk_mpc.vertical_pass_m is not None:
             # A pass above or below goes on until the intruder is past the plan separation
             # across: the nominal law would otherwise climb back beside it.
