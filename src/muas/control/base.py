@@ -98,6 +98,11 @@ class IntruderForecast:
     vertical_spread_m: FloatArray | None = None
     """(H+1,) standard deviation of the positions' vertical component, m, where the
     forecast has its own (``per-window-hv``); None: ``spread_m`` stands for every axis."""
+    position_sigma_m: float = 0.0
+    """Per-axis σ of the intruder's measured position, m, where it is part of ``spread_m``
+    (in quadrature): a surveillance error every step of the forecast shares and that a
+    later forecast does not shrink (ADS-B's, correlated over a minute); 0: none (the white
+    noise, averaged out by the tracker)."""
 
     def check(self) -> None:
         """Refuse inconsistent shapes or non-finite values, naming the field."""
@@ -113,6 +118,10 @@ class IntruderForecast:
                 )
             if not np.all(np.isfinite(value)):
                 raise MuasInputError(f"intruder forecast {name} has NaN or infinite values")
+        if not (math.isfinite(self.position_sigma_m) and self.position_sigma_m >= 0):
+            raise MuasInputError(
+                f"intruder forecast position_sigma_m must be >= 0, got {self.position_sigma_m}"
+            )
         if not (self.step_s > 0 and self.age_s >= 0):
             raise MuasInputError(
                 f"intruder forecast needs step > 0 and age >= 0, got {self.step_s}, {self.age_s}"

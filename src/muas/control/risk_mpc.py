@@ -72,6 +72,12 @@ class RiskMpcSettings:
     plan_delta: float = 0.05
     """Per-step probability allowed that the intruder is farther off its forecast,
     across the separation normal, than the margin covers (margin z_(1−δ)·σ_k)."""
+    position_delta: float = 0.005
+    """Probability allowed that the intruder's surveillance error (``IntruderForecast.
+    position_sigma_m``) across the separation normal is larger than its margin
+    z_(1−δ)·σ. Per encounter, not per step: the error is shared by every step and every
+    later forecast (ADS-B's is correlated over a minute), so the per-step ``plan_delta``
+    would let one encounter in twenty through."""
     head_on_deg: float = 30.0
     """Geometries within this of head-on (or of same-direction) pass to the right;
     all others pass behind the intruder."""
@@ -144,6 +150,10 @@ class RiskMpcSettings:
     def __post_init__(self) -> None:
         if not 0 < self.plan_delta < 0.5:
             raise MuasInputError(f"risk-mpc plan_delta must be in (0, 0.5), got {self.plan_delta}")
+        if not 0 < self.position_delta < 0.5:
+            raise MuasInputError(
+                f"risk-mpc position_delta must be in (0, 0.5), got {self.position_delta}"
+            )
         if not 0 <= self.head_on_deg < 90:
             raise MuasInputError(f"risk-mpc head_on_deg must be in [0, 90), got {self.head_on_deg}")
         if not self.plan_separation_m >= 0:
@@ -319,6 +329,7 @@ class RiskMpcController:
         self._planners: dict[tuple[float, int], PlanningController] = {}
         self._force_failure = False
         self._z = float(norm.ppf(1.0 - self.risk.plan_delta))
+        self._z_position = float(norm.ppf(1.0 - self.risk.position_delta))
         self.reset()
 
     @property
@@ -396,9 +407,20 @@ class RiskMpcController:
         intruder = intruder + (problem.intruder_positions[0] - intruder[0])
         spread = np.interp(query, offsets, forecast.spread_m)
         extra = max(self.risk.plan_separation_m - self.settings.d_min_m, 0.0)
-        margin = extra + np.clip(
-            self._z * spread[1:], self.risk.min_margin_m, self.risk.max_margin_m
-        )
+        bias = forecast.position_sigma_m
+        if bias > 0.0:
+            # The surveillance error is shared by every step and every later forecast: the
+            # cap (for a spread the next forecasts will narrow) is on the forecast's own
+            # part only, and the error's margin is added to it in quadrature (ADS-B, NACp
+            # 8: z·σ = 1.64 × 33.6 m; capped with the rest, a plan aimed at 215 m from an
+            # estimate 75–106 m off ended 130 m from the intruder, EM ADS-B 835).
+            own = np.sqrt(np.maximum(spread[1:] ** 2 - bias**2, 0.0))
+            capped = np.clip(self._z * own, self.risk.min_margin_m, self.risk.max_margin_m)
+            margin = extra + np.hypot(capped, self._z_position * bias)
+        else:
+            margin = extra + np.clip(
+                self._z * spread[1:], self.risk.min_margin_m, self.risk.max_margin_m
+            )
         reference = forecast.reference
         planner = self._planner(step, h)
         if self._plan is None or self._plan_times is None:

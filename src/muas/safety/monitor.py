@@ -385,6 +385,7 @@ class SafetyMonitor:
             spread_m=self._forecast_rmse,
             reference=self.path.states(t + offsets),
             vertical_spread_m=self._forecast_vertical_rmse,
+            position_sigma_m=math.sqrt(self._sensor_var),
         )
 
     @staticmethod

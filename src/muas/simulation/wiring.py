@@ -147,6 +147,13 @@ def build_monitor(
     )
 
 
+NMAC_ALERT_THRESHOLD = 0.15
+"""On-threshold of ``nmac_alerting()``'s alert filter (off at half of it): with vertical
+passes, 1 000 encounters each, σ = 2 m, against 0.1 (session 14,
+benchmarks/results/2026-12-21-session14.md): nuisance alerts 5.2 → 4.6 %, the
+encounter-model NMACs the same one; at 0.2 nuisance 4.3 % but one NMAC more."""
+
+
 def nmac_alerting(settings: SimulationSettings | None = None) -> SimulationSettings:
     """``settings`` with ``risk-mpc``'s alert asking about the NMAC volume itself.
 
@@ -154,15 +161,22 @@ def nmac_alerting(settings: SimulationSettings | None = None) -> SimulationSetti
     across and ±30.48 m high, inside the 500 ft × ±100 ft cylinder) in the next 15 s
     (k = 6), with each forecast's own horizontal and vertical spreads
     (``per-window-hv``), instead of the paper's 40 m sphere over 19 s with the averaged
-    prior RMSE(t). Measured against the default on the same encounters in
+    prior RMSE(t), and an on-threshold of ``NMAC_ALERT_THRESHOLD`` (0.15; 0.1 before session
+    14). Measured against the default on the same encounters in
     benchmarks/results/2026-12-21-nmac-alerting.md (docs/evaluation.md)."""
     settings = settings or SimulationSettings()
+    alert = replace(
+        settings.risk_mpc_alert,
+        on_threshold=NMAC_ALERT_THRESHOLD,
+        off_threshold=NMAC_ALERT_THRESHOLD / 2,
+    )
     return replace(
         settings,
         prior_spread="per-window-hv",
         risk_mpc_separation_m=NMAC_HORIZONTAL_M,
         risk_mpc_vertical_separation_m=NMAC_VERTICAL_M,
         risk_mpc_joint_steps=6,
+        risk_mpc_alert=alert,
     )
 
 
