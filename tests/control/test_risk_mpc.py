@@ -244,6 +244,8 @@ def _head_on_plan(
     intruder_climb_mps: float = 0.0,
     vertical_spread_m: float | None = None,
     prepare: bool = False,
+    spread_m: float = 1.0,
+    position_sigma_m: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, RiskMpcController]:
     """The strategic plan (21, 6) against a narrow (1 m spread) head-on forecast that meets
     the UAV 18 s ahead, with the forecast (21, 3)."""
@@ -258,7 +260,13 @@ def _head_on_plan(
     intruder = start + offsets[:, None] * np.array([-50.0, 0.0, intruder_climb_mps])
     vertical = None if vertical_spread_m is None else np.full(21, vertical_spread_m)
     forecast = IntruderForecast(
-        0.0, 1.0, intruder, np.ones(21), _reference(state[:3], state[3:], 1.0, 20), vertical
+        0.0,
+        1.0,
+        intruder,
+        np.full(21, spread_m),
+        _reference(state[:3], state[3:], 1.0, 20),
+        vertical,
+        position_sigma_m,
     )
     near = intruder[0] + np.arange(model.horizon + 1)[:, None] * model.dt_s * [-50.0, 0, 0]
     controller.solve(
@@ -305,6 +313,24 @@ def test_a_plan_may_pass_above_or_below_where_that_costs_less_than_a_turn() -> N
     fallback, _, controller = _head_on_plan(RiskMpcSettings(vertical_pass_m=40.0))
     assert controller.vertical_passes == 0
     np.testing.assert_array_equal(fallback, side)
+
+
+def test_a_surveillance_error_widens_the_plan_by_its_own_margin_past_the_cap() -> None:
+    def miss(plan: np.ndarray, intruder: np.ndarray) -> float:
+        return float(np.hypot(*(plan[:, :2] - intruder[:, :2]).T).min())
+
+    # A forecast spread of 80 m: the margin is capped at 60 m. With 60 m of it the
+    # intruder's position error (ADS-B-like, shared by every forecast), the forecast's own
+    # part (53 m, margin 1.64 · 53 = 88 capped to 60) and the error's (2.58 · 60 = 155 m,
+    # per encounter) add in quadrature: a plan 160 + 166 m off instead of 160 + 60 m.
+    total = 80.0
+    capped, intruder, _ = _head_on_plan(RiskMpcSettings(), spread_m=total)
+    assert miss(capped, intruder) == pytest.approx(160.0 + 60.0, abs=5.0)
+    shared, intruder, _ = _head_on_plan(RiskMpcSettings(), spread_m=total, position_sigma_m=60.0)
+    expected = 160.0 + math.hypot(60.0, 2.5758 * 60.0)
+    assert expected - 2.0 <= miss(shared, intruder) <= expected + 15.0
+    with pytest.raises(MuasInputError, match="position_delta"):
+        RiskMpcSettings(position_delta=0.5)
 
 
 def test_a_prepared_controller_plans_exactly_as_one_built_at_its_first_conflict() -> None:
