@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from muas.control import DEFAULT, make_controller
+from muas.control import DEFAULT, IntruderForecast, make_controller
 from muas.errors import MuasInputError
 from muas.prediction.priors import physical_predictor
 from muas.risk import GaussianReference, TdcSettings
@@ -305,6 +305,23 @@ def test_the_planner_gets_the_forecast_s_vertical_spread_where_it_has_one(
         assert np.all(last.vertical_spread_m[5:] < last.spread_m[5:])
     else:
         assert last.vertical_spread_m is None
+
+
+def test_the_planner_is_told_which_part_of_the_spread_is_the_surveillance_error() -> None:
+    def last_forecast(sigma: tuple[float, float, float] | None) -> IntruderForecast:
+        spy = ForecastSpy()
+        settings = MonitorSettings(intruder_sigma_m=sigma)
+        monitor = SafetyMonitor(DEFAULT, PATH, CTR, spy, settings)  # type: ignore[arg-type]
+        _head_on(monitor, steps=200, miss_m=2.0)
+        return spy.forecasts[-1]
+
+    white, adsb = last_forecast(None), last_forecast((37.8, 37.8, 23.0))
+    assert white.position_sigma_m == 0.0
+    shared = float(np.sqrt(np.mean(np.square([37.8, 37.8, 23.0]))))
+    assert adsb.position_sigma_m == pytest.approx(shared)  # 33.6 m, in the spread too:
+    assert adsb.spread_m[0] == pytest.approx(shared)  # now, only the sensor's error
+    assert white.spread_m[0] == 0.0
+    assert np.all(adsb.spread_m >= white.spread_m)
 
 
 def test_avoidance_goes_on_while_the_intruder_is_beside() -> None:
