@@ -411,9 +411,10 @@ class RiskMpcController:
         if bias > 0.0:
             # The surveillance error is shared by every step and every later forecast: the
             # cap (for a spread the next forecasts will narrow) is on the forecast's own
-            # part only, and the error's margin is added to it in quadrature (ADS-B, NACp
-            # 8: z·σ = 1.64 × 33.6 m; capped with the rest, a plan aimed at 215 m from an
-            # estimate 75–106 m off ended 130 m from the intruder, EM ADS-B 835).
+            # part only, and the error's margin, at its per-encounter δ, is added to it in
+            # quadrature (ADS-B: σ 33.6 m per axis as the monitor adds it; capped with the
+            # rest, plans 220 m from an estimate 75–106 m off ended 130 m from the
+            # intruder, EM ADS-B 835).
             own = np.sqrt(np.maximum(spread[1:] ** 2 - bias**2, 0.0))
             capped = np.clip(self._z * own, self.risk.min_margin_m, self.risk.max_margin_m)
             margin = extra + np.hypot(capped, self._z_position * bias)
