@@ -378,8 +378,9 @@ class RiskMpcController:
     def prepare(self, step_s: float, horizon: int) -> None:
         """Build the strategic planner for forecasts of ``horizon`` steps of ``step_s``
         (s) now, as a flight stack does at start-up, so that the first plan of a conflict
-        does not pay for it (measured: 4–8 ms of that decision step). Optional: a forecast
-        of another shape gets its own planner when it comes."""
+        does not pay for it (measured: 7–20 ms of that decision step, with campaigns
+        beside it). Optional: a forecast of another shape gets its own planner when it
+        comes."""
         self._planner(step_s, horizon)
 
     def _planner(self, step_s: float, horizon: int) -> PlanningController:
