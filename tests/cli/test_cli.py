@@ -271,6 +271,23 @@ def test_simulate_fills_the_options_left_out_with_the_best_measured_fitting_ones
     assert [*got, risk_tdc_settings(parsed, settings).separation_m] == expected
 
 
+def test_simulate_with_a_model_directory_flies_its_predictor_with_the_paper_s_risk(
+    tmp_path: Path,
+) -> None:
+    from muas.cli.simulation_commands import simulate_loop
+
+    # Only the directory's config is read to resolve the names (as a campaign's parent does).
+    (tmp_path / "config.json").write_text(json.dumps({"calibration": {"lstm": {}, "ekf-lstm": {}}}))
+    parsed, _, choices = simulate_loop(None, tmp_path, None, None, None)
+    assert (parsed.name, parsed.predictor) == ("risk-mpc", "ekf-lstm")
+    # A learned forecast has no per-window-hv spread: the sphere, averaged, no vertical pass.
+    assert choices == {"risk_volume": "sphere", "spread": "averaged", "vertical_pass": "off"}
+    # A physical predictor named beside the directory takes the best measured loop.
+    _, _, choices = simulate_loop("risk-mpc:blend", tmp_path, None, None, None)
+    assert choices["risk_volume"] == "nmac"
+    assert choices["vertical_pass"] == "cheapest"
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
