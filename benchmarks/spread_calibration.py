@@ -11,7 +11,9 @@ validation windows each physical predictor gets (a) the averaged RMSE(t) of
 ``muas train`` and (b) a :class:`muas.prediction.spread.SpreadModel` fitted to
 its errors (``rms`` and ``coverage`` targets), beside the in-loop priors
 (``prior-averaged``, ``prior-per-window``: :mod:`muas.prediction.priors`, fitted on
-other traffic); on the test windows we print the
+other traffic, and ``prior-per-window-hv``, its horizontal and vertical spreads apart,
+scored per axis group: ``axes`` ``h`` the x, y errors, ``v`` the z errors; every other
+row ``xyz``); on the test windows we print the
 share of per-axis errors inside the nominal 68 % and 95 % intervals (a per-window
 model's with its own multipliers, the averaged RMSE(t)'s Gaussian) and the
 Gaussian negative log-likelihood per axis (lower is better), overall and per group.
@@ -130,16 +132,28 @@ def main() -> None:
         for target in ("rms", "coverage"):
             model = fit_spread(val.history, val.future, val_mean, target=target)  # type: ignore[arg-type]
             spreads[f"per-window-{target}"] = (model.spread(test.history), model.interval_z)
-        for mode, (spread, interval_z) in spreads.items():
+        # Horizontal and vertical apart (``per-window-hv``, the NMAC alerting's spread):
+        # the x, y errors against the horizontal spread, z against the vertical one.
+        hv = physical_predictor(predictor.name, "per-window-hv")  # type: ignore[arg-type]
+        forecast = hv.forecast(test.history)
+        assert forecast.vertical_rmse is not None
+        vertical_z = getattr(getattr(hv, "vertical", None), "interval_z", None)
+        parts = [(mode, "xyz", error, spread, z) for mode, (spread, z) in spreads.items()]
+        parts += [
+            ("prior-per-window-hv", "h", error[..., :2], forecast.rmse, forecast.interval_z),
+            ("prior-per-window-hv", "v", error[..., 2:], forecast.vertical_rmse, vertical_z),
+        ]
+        for mode, axes, err, spread, interval_z in parts:
             for name in ["all", *sorted(set(group) - {"all"})]:
                 mask = np.ones(len(group), bool) if name == "all" else group == name
                 rows.append(
                     {
                         "predictor": predictor.name,
                         "spread": mode,
+                        "axes": axes,
                         "group": name,
                         "windows": int(mask.sum()),
-                        **scores(error[mask], spread[mask], interval_z),
+                        **scores(err[mask], spread[mask], interval_z),
                     }
                 )
     frame = pd.DataFrame(rows)
