@@ -336,17 +336,24 @@ def test_simulate_flies_the_adsb_sensor_with_an_injected_fault(tmp_path: Path) -
         (["--faults", "--fault", "nan"], "not both"),
         (["--sensor", "radar"], "unknown --sensor 'radar'"),
         (["--spread", "wide"], "unknown spread 'wide'"),
+        # risk-mpc's loop options on another method, or contradicting each other.
+        (["--method", "vo-mpc", "--risk-volume", "nmac"], "nmac is risk-mpc's alert; vo-mpc"),
+        (["--method", "mpc", "--vertical-pass", "cheapest"], "cheapest is risk-mpc's plan"),
+        (
+            ["--risk-volume", "nmac", "--spread", "averaged"],
+            "uses the per-window-hv spread; --spread averaged contradicts it",
+        ),
     ],
 )
 def test_simulate_refuses_bad_sensor_and_fault_options(
     tmp_path: Path, args: list[str], message: str
 ) -> None:
-    out = tmp_path / "run"
+    out = tmp_path / "new" / "run"
     result = muas("simulate", *args, "--out", str(out))
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1
     assert message in result.stderr
-    assert not out.exists()
+    assert not (tmp_path / "new").exists()  # nothing written, not even OUT's parent
 
 
 @pytest.mark.parametrize(

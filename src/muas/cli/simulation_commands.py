@@ -60,6 +60,7 @@ from muas.simulation.sensors import SENSOR_NAMES, sensor_from_name
 from muas.simulation.suites import check_suite_name, traffic_suite
 from muas.simulation.table3 import TABLE3_COLUMNS
 from muas.simulation.wiring import (
+    alert_on_threshold,
     nmac_alerting,
     risk_tdc_settings,
     vertical_passes,
@@ -142,9 +143,29 @@ def simulate_loop(
     or below (``cheapest``); else the paper's 40 m sphere with the averaged spread and no
     vertical pass. (``muas campaign`` keeps those as its defaults: its risk settings reach
     every method's rows, and Table 3 is the paper's reading.) Returns the resolved method,
-    the settings and the choices made, by option name."""
+    the settings and the choices made, by option name.
+
+    Raises:
+        MuasInputError: ``--risk-volume nmac`` or a vertical pass for a method other than
+            ``risk-mpc``, or ``nmac`` with a spread other than ``per-window-hv``.
+    """
     name = method if method is not None else ("risk-mpc" if model_dir else SIMULATE_METHOD)
     parsed = resolve_method(parse_method(name), model_dir)
+    spread = None if spread is None else check_spread_kind(spread.strip())
+    if parsed.controller != "risk-mpc":
+        # One method here (a campaign flies several, and keeps these for risk-mpc's rows).
+        if risk_volume == "nmac":
+            raise MuasInputError(
+                f"--risk-volume nmac is risk-mpc's alert; {parsed.name} keeps the paper's risk"
+            )
+        if vertical_pass not in (None, "off"):
+            raise MuasInputError(
+                f"--vertical-pass {vertical_pass} is risk-mpc's plan; {parsed.name} has none"
+            )
+    if risk_volume == "nmac" and spread not in (None, "per-window-hv"):
+        raise MuasInputError(
+            f"--risk-volume nmac uses the per-window-hv spread; --spread {spread} contradicts it"
+        )
     physical = parsed.predictor is not None and not is_learned(parsed.predictor)
     nmac_fits = parsed.controller == "risk-mpc" and physical and spread in (None, "per-window-hv")
     volume = risk_volume or ("nmac" if nmac_fits else "sphere")
@@ -209,15 +230,15 @@ def default_scenario() -> Scenario:
     "--risk-volume",
     type=click.Choice(["sphere", "nmac"]),
     default=None,
-    help="As in muas campaign. Default: nmac for risk-mpc with a physical predictor (the "
-    "best measured), else sphere.",
+    help="As in muas campaign (risk-mpc only). Default: nmac for risk-mpc with a physical "
+    "predictor and --spread per-window-hv or none given (the best measured), else sphere.",
 )
 @click.option(
     "--vertical-pass",
     type=click.Choice(["off", "fallback", "cheapest"]),
     default=None,
-    help="As in muas campaign. Default: cheapest with the NMAC risk volume (the best "
-    "measured), else off.",
+    help="As in muas campaign (risk-mpc only). Default: cheapest with the NMAC risk volume "
+    "(the best measured), else off.",
 )
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Run folder.")
 def simulate(
@@ -245,7 +266,6 @@ def simulate(
       muas simulate --scenario head-on.toml --method vo-mpc-alert --noise 2 --out run/
       muas simulate --sensor adsb --fault track-lost --seed 3 --out lost/
     """
-    check_output_directory(out, "metrics.json")
     sensor_settings = sensor_from_name(sensor.strip())
     fault_settings = simulate_faults(faults, fault_kind)
     parsed, settings, choices = simulate_loop(method, model_dir, spread, risk_volume, vertical_pass)
@@ -255,6 +275,8 @@ def simulate(
         raise MuasInputError(f"--noise must be in [0, 100] m, got {sigma}")
     run_seed = chosen.seed if seed is None else seed
     predictor = in_loop_predictor(parsed, model_dir, settings.prior_spread)
+    # After every option is checked: it makes OUT's parent folders.
+    check_output_directory(out, "metrics.json")
     record = simulate_run(
         chosen.encounter,
         parsed,
@@ -290,8 +312,8 @@ def simulate(
             record.intruder,
             record.nominal,
             np.array([m == "avoid" for m in record.mode]),
-            record.p_step,
-            settings.monitor.tdc.alert_threshold,
+            record.p_total,
+            alert_on_threshold(parsed, settings),
             settings.collision_distance_m,
             f"{parsed.name} · σ = {sigma:g} m · min 3-D separation "
             f"{record.metrics['min_distance_3d_m']:.1f} m",

@@ -99,10 +99,11 @@ class IntruderForecast:
     """(H+1,) standard deviation of the positions' vertical component, m, where the
     forecast has its own (``per-window-hv``); None: ``spread_m`` stands for every axis."""
     position_sigma_m: float = 0.0
-    """Per-axis σ of the intruder's measured position, m, where it is part of ``spread_m``
-    (in quadrature): a surveillance error every step of the forecast shares and that a
-    later forecast does not shrink (ADS-B's, correlated over a minute); 0: none (the white
-    noise, averaged out by the tracker)."""
+    """σ of the intruder's measured position, m, as it is part of ``spread_m`` (in
+    quadrature; the monitor's: the root mean square over the three axes, 33.6 m for ADS-B
+    NACp 8 / GVA 2, whose horizontal per-axis σ is 37.8 m): a surveillance error every step
+    of the forecast shares and that a later forecast does not shrink (ADS-B's, correlated
+    over a minute); 0: none (the white noise, averaged out by the tracker)."""
 
     def check(self) -> None:
         """Refuse inconsistent shapes or non-finite values, naming the field."""

@@ -77,7 +77,10 @@ class RiskMpcSettings:
     position_sigma_m``) across the separation normal is larger than its margin
     z_(1−δ)·σ. Per encounter, not per step: the error is shared by every step and every
     later forecast (ADS-B's is correlated over a minute), so the per-step ``plan_delta``
-    would let one encounter in twenty through."""
+    would let one encounter in twenty through. The δ holds for the σ given, the monitor's
+    mean over the three axes; against ADS-B's horizontal σ (37.8 m, 12 % more) the margin
+    2.58 × 33.6 m is 2.29 σ, about 1 % of encounters per axis (measured as it is, session
+    14: ADS-B NMACs 9 → 7 in 1 000)."""
     head_on_deg: float = 30.0
     """Geometries within this of head-on (or of same-direction) pass to the right;
     all others pass behind the intruder."""

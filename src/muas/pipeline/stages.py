@@ -44,7 +44,7 @@ from muas.simulation.airspace_campaign import TrafficSpec, method_table, traject
 from muas.simulation.daa import daa_markdown, daa_table, risk_ratio_convergence, risk_reliability
 from muas.simulation.methods import in_loop_predictor, parse_method
 from muas.simulation.run import record_table, simulate
-from muas.simulation.wiring import SimulationSettings
+from muas.simulation.wiring import SimulationSettings, alert_on_threshold
 from muas.types import FloatArray
 
 Progress = Callable[[int, int], None]
@@ -227,8 +227,8 @@ def avoidance_stage(
             record.intruder,
             record.nominal,
             avoiding,
-            record.p_step,
-            simulation.monitor.tdc.alert_threshold,
+            record.p_total,
+            alert_on_threshold(method, simulation),
             simulation.collision_distance_m,
             title,
         ),

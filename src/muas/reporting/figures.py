@@ -204,13 +204,14 @@ def avoidance_figure(
     intruder: FloatArray,
     nominal: FloatArray,
     avoiding: NDArray[np.bool_],
-    p_step: FloatArray,
+    p_total: FloatArray,
     threshold: float,
     collision_distance_m: float,
     title: str = "",
 ) -> Figure:
-    """Top view of both paths with the avoidance stretch, separation and P_c over time
-    (like the paper's Figure 12). Positions (T, 3) metres; ``avoiding`` (T,)."""
+    """Top view of both paths with the avoidance stretch, separation and the risk the
+    alert acts on over time (like the paper's Figure 12): P_total (T,) with the alert's
+    ``threshold``. Positions (T, 3) metres; ``avoiding`` (T,)."""
     figure = Figure(figsize=(11.0, 4.2))
     top, right = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.2, 1.0]})
     top.plot(nominal[:, 0], nominal[:, 1], "k--", linewidth=0.8, label="UAV nominal")
@@ -245,10 +246,10 @@ def avoidance_figure(
     right.set_xlabel("time [s]")
     right.set_ylabel("separation [m]")
     twin = right.twinx()
-    finite = np.isfinite(p_step)
-    twin.plot(t[finite], p_step[finite], color="tab:green", linewidth=1, label="P_c")
+    finite = np.isfinite(p_total)
+    twin.plot(t[finite], p_total[finite], color="tab:green", linewidth=1, label="P_total")
     twin.axhline(threshold, color="tab:green", linestyle=":", linewidth=1)
     twin.set_ylim(-0.02, 1.02)
-    twin.set_ylabel("P_c", color="tab:green")
+    twin.set_ylabel("P_total (alert threshold dotted)", color="tab:green")
     right.legend(fontsize=7, loc="upper right")
     return figure

@@ -105,6 +105,14 @@ def risk_tdc_settings(method: Method, settings: SimulationSettings) -> TdcSettin
     return tdc
 
 
+def alert_on_threshold(method: Method, settings: SimulationSettings) -> float:
+    """The P_total above which ``method``'s alert rises (or counts towards rising): the
+    paper's threshold, and for ``risk-mpc`` its alert filter's on-threshold."""
+    if method.controller == "risk-mpc":
+        return settings.risk_mpc_alert.on_threshold
+    return settings.monitor.tdc.alert_threshold
+
+
 def build_monitor(
     method: Method,
     predictor: Predictor,
