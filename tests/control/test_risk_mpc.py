@@ -419,3 +419,33 @@ def test_a_vertical_pass_keeps_off_the_ground_and_does_not_cross_the_intruder_s_
     gap = plan[:, :3] - intruder
     assert np.all((np.hypot(gap[:, 0], gap[:, 1]) >= 152.4) | (np.abs(gap[:, 2]) >= 30.48))
     assert np.hypot(gap[:, 0], gap[:, 1]).min() > 100.0
+
+
+def test_a_pass_above_keeps_the_height_it_has_gained_while_the_intruder_is_near() -> None:
+    # The UAV 50 m above its path (climbed in an earlier plan of this conflict), a level
+    # head-on intruder at the path's altitude 18 s ahead. Passing above needs 40 m: the
+    # plan could give 10 m back, but an intruder that then climbs would take it from the
+    # rest (EM 1542: 30.5 m above at 63 m across, an NMAC); it keeps 350 m while near.
+    model = DEFAULT
+    controller = RiskMpcController(
+        model, "osqp", risk=RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest")
+    )
+    state = np.array([0.0, 0.0, 350.0, 25.0, 0.0, 0.0])
+    path = np.array([0.0, 0.0, 300.0])
+    offsets = np.arange(21) * 1.0
+    intruder = np.array([1350.0, 0.0, 300.0]) + offsets[:, None] * np.array([-50.0, 0.0, 0.0])
+    forecast = IntruderForecast(
+        0.0, 1.0, intruder, np.full(21, 1.0), _reference(path, state[3:], 1.0, 20)
+    )
+    near = intruder[0] + np.arange(model.horizon + 1)[:, None] * model.dt_s * [-50.0, 0, 0]
+    reference = _reference(path, state[3:], model.dt_s, model.horizon)
+    controller.solve(
+        ControlProblem(state, reference, near, np.eye(3) * 0.01, True, forecast=forecast)
+    )
+    assert controller.vertical_passes == 1
+    plan = controller._plan
+    assert plan is not None
+    gap = plan[:, :3] - intruder
+    within = np.hypot(gap[:, 0], gap[:, 1]) < 2 * 160.0
+    assert within.any()
+    assert plan[within, 2].min() >= 350.0 - 0.5

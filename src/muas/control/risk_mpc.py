@@ -459,7 +459,13 @@ class RiskMpcController:
                 rows = np.minimum(across, nominal) < 2.0 * need
                 normals = gap / np.maximum(across, 1e-9)[:, None]
                 normals[rows] = side
-                row_margin = np.where(rows, need_vertical, need) - self.settings.d_min_m
+                # What a pass has gained it keeps while the intruder is near: no step back
+                # towards its altitude (the plan would otherwise give back all but the
+                # needed separation over a level forecast, and an intruder that then
+                # climbs into it takes the rest; EM 1542, 30.5 m above at 63 m across).
+                held = side[2] * (problem.state[2] - intruder[1:, 2])
+                vertical_rows = np.maximum(need_vertical, held)
+                row_margin = np.where(rows, vertical_rows, need) - self.settings.d_min_m
             else:
                 # Normals: from the intruder to the guess, biased to the side by the
                 # separation needed, so that near the closest approach they point to it.
