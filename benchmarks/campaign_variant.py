@@ -4,7 +4,7 @@
         [--min-margin M] [--vertical-separation M] [--vertical-spread F]
         [--plan-separation M] [--vertical-pass M] [--vertical-rule fallback|cheapest]
         [--replan-shortfall M] [--threshold P]
-        [--joint-steps K]
+        [--joint-steps K] [--volume ellipsoid|cylinder]
         [--sensor white|adsb] [--near-term S] [--immediate P|none]
         [--methods none,risk-mpc] [--seed 0] [--noise 2]
 
@@ -20,8 +20,9 @@ keeps (``plan_separation_m``), its passes above or below (``vertical_pass_m``,
 (``risk_mpc_vertical_separation_m``; with SEPARATION 152.4 and 30.48 the NMAC
 volume), its fresh plans from the nominal path when a plan
 falls short (``replan_shortfall_m``), its alert filter's on-threshold (the
-off-threshold is half of it) and the TDC's joint steps k (every method's: the
-look-ahead of P_total); ``--sensor`` is ``muas campaign --sensor``. Writes the
+off-threshold is half of it), the TDC's joint steps k (every method's: the
+look-ahead of P_total) and the shape of risk-mpc's conflict volume
+(``risk_mpc_vertical_volume``); ``--sensor`` is ``muas campaign --sensor``. Writes the
 same folder as ``muas campaign`` (daa.md, runs.parquet, ...). With ``none`` and
 ``averaged`` and no option it flies exactly what ``muas campaign --suite SUITE
 --encounters N --noise 2 --methods none,risk-mpc`` flies.
@@ -59,6 +60,7 @@ def main() -> None:
     parser.add_argument("--replan-shortfall", type=float)
     parser.add_argument("--threshold", type=float)
     parser.add_argument("--joint-steps", type=int)
+    parser.add_argument("--volume", choices=("ellipsoid", "cylinder"))
     parser.add_argument("--sensor", default="white")
     parser.add_argument("--methods", default="none,risk-mpc", help="comma-separated")
     parser.add_argument("--seed", type=int, default=0)
@@ -74,6 +76,8 @@ def main() -> None:
     )
     if args.vertical_separation is not None:
         simulation = replace(simulation, risk_mpc_vertical_separation_m=args.vertical_separation)
+    if args.volume is not None:
+        simulation = replace(simulation, risk_mpc_vertical_volume=args.volume)
     if args.vertical_spread is not None:
         simulation = replace(simulation, risk_mpc_vertical_spread_scale=args.vertical_spread)
     risk = simulation.risk_mpc

@@ -265,6 +265,82 @@ def test_flattened_discs_lower_the_risk_of_a_pass_above() -> None:
     assert estimate(TdcEstimator(flat), intruder).p_total[0] < 0.05
 
 
+CYLINDER = {**NMAC, "vertical_volume": "cylinder"}
+
+
+@pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
+def test_a_cylindrical_volume_counts_the_rim_the_ellipsoid_leaves_out(rule: str) -> None:
+    # Tight cones: a pass 141 m abeam and 26 m above (EM 2272 flown without avoidance, an
+    # NMAC) is inside the NMAC cylinder and outside its inscribed ellipsoid
+    # ((141/152.4)² + (26/30.48)² = 1.58); 160 m abeam or 32 m above is outside both.
+    tight = np.full(21, 0.1)
+    ellipsoid = TdcEstimator(TdcSettings(rule=rule, **NMAC))  # type: ignore[arg-type]
+    cylinder = TdcEstimator(TdcSettings(rule=rule, **CYLINDER))  # type: ignore[arg-type]
+    rim = path([1500, 141, 326], [-50, 0, 0])
+    assert estimate(ellipsoid, rim, rmse=tight).p_total[0] == 0.0
+    assert estimate(cylinder, rim, rmse=tight).p_total[0] == 1.0
+    for outside in (path([1500, 160, 300], [-50, 0, 0]), path([1500, 0, 332], [-50, 0, 0])):
+        assert estimate(cylinder, outside, rmse=tight).p_total[0] == 0.0
+    # A crossing that climbs through the volume's corner between two sampled times: its
+    # straight segment enters the cylinder although neither end is in it.
+    corner = np.column_stack([1500 - 50 * STEPS, np.zeros(21) + 140.0, 300 + 12.0 * (STEPS - 15)])
+    assert estimate(cylinder, corner, rmse=tight).p_total[0] == 1.0
+
+
+def test_the_kernel_s_segment_test_is_the_numpy_one_and_brute_force() -> None:
+    from muas.risk.kernels import _segment_in_cylinder
+    from muas.risk.tdc import segment_in_cylinder
+
+    rng = np.random.default_rng(5)
+    start = rng.uniform(-3, 3, (4000, 3))
+    end = start + rng.normal(0, 2, (4000, 3)) * rng.integers(0, 2, (4000, 1))  # some points
+    end[:50, 2] = start[:50, 2]  # some level segments
+    ours = segment_in_cylinder(start, end, 1.0)
+    kernel = [_segment_in_cylinder(*a, *(b - a), 1.0) for a, b in zip(start, end, strict=True)]
+    np.testing.assert_array_equal(ours, kernel)
+    u = np.linspace(0, 1, 2001)[None, :, None]
+    points = start[:, None] + u * (end - start)[:, None]
+    dense = ((np.hypot(points[..., 0], points[..., 1]) < 1) & (np.abs(points[..., 2]) < 1)).any(1)
+    # The dense sampling can only miss a grazing pass, never find one the test misses.
+    assert not np.any(dense & ~ours)
+    assert np.mean(ours != dense) < 0.005
+    assert 100 < ours.sum() < 3900  # both kinds, many of each
+
+
+@pytest.mark.parametrize("case", ["head-on", "parallel 100 m", "crossing"])
+def test_the_cylindrical_volume_agrees_with_the_reference(case: str) -> None:
+    intruder = CASES[case] + [0.0, 0.0, 20.0]
+    settings = TdcSettings(rule="time-aligned", vertical_spread_scale=0.5, **CYLINDER)  # type: ignore[arg-type]
+    aligned = estimate(TdcEstimator(settings), intruder, seed=1)
+    many = replace(settings, trials=20_000)
+    reference = estimate(GaussianReference(many, distribution="disk"), intruder, seed=2)
+    ours, theirs = aligned.p_by_start[0], reference.p_by_start[0]
+    pooled = (ours * 1000 + theirs * 20000) / 21000
+    se = np.sqrt(pooled * (1 - pooled) * (1 / 1000 + 1 / 20000))
+    assert np.all(np.abs(ours - theirs) <= 3 * se + 1e-12)
+    inscribed = estimate(TdcEstimator(replace(settings, vertical_volume="ellipsoid")), intruder, 1)
+    assert aligned.p_total[0] >= inscribed.p_total[0]
+
+
+@pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
+def test_the_shortcuts_stay_exact_with_a_cylindrical_volume(rule: str) -> None:
+    n = 300
+    path_a, path_b, rmse = _random_pairs(6, n, 1500.0, (0.1, 0.1), 4.0)
+    settings = TdcSettings(
+        trials=2000, rule=rule, joint="event", vertical_spread_scale=0.3, **CYLINDER
+    )  # type: ignore[arg-type]
+    estimator = TdcEstimator(settings)
+    apart = estimator.impossible(path_a, rmse, path_b, rmse)
+    result = estimator.estimate(path_a, rmse, path_b, rmse, np.random.default_rng(0))
+    assert np.all(result.p_total[apart] == 0.0)
+    assert 0.2 * n < apart.sum() < n
+    assert np.all(~apart[result.p_total > 0])
+    with pytest.raises(MuasInputError, match="needs a vertical separation"):
+        TdcSettings(vertical_volume="cylinder")
+    with pytest.raises(MuasInputError, match="unknown TDC vertical volume"):
+        TdcSettings(vertical_volume="box", **NMAC)  # type: ignore[arg-type]
+
+
 def test_bad_vertical_separation() -> None:
     with pytest.raises(MuasInputError, match="vertical separation must be a positive distance"):
         TdcSettings(vertical_separation_m=0.0)

@@ -219,8 +219,12 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
     assert "risk_mpc_vertical_separation_m" not in fingerprint["simulation"]
     assert "risk_mpc_joint_steps" not in fingerprint["simulation"]
     assert "vertical_spread_scale" not in fingerprint["simulation"]["monitor"]["tdc"]
+    assert "risk_mpc_vertical_volume" not in fingerprint["simulation"]
+    assert "vertical_volume" not in fingerprint["simulation"]["monitor"]["tdc"]
     flat = replace(SIMULATION, risk_mpc_vertical_separation_m=30.48)
     assert _settings(simulation=flat).fingerprint() != _settings().fingerprint()
+    cylinder = replace(flat, risk_mpc_vertical_volume="cylinder")
+    assert _settings(simulation=cylinder).fingerprint() != _settings(simulation=flat).fingerprint()
     per_window = replace(SIMULATION, prior_spread="per-window")
     assert _settings(simulation=per_window).fingerprint()["simulation"]["prior_spread"] == (
         "per-window"

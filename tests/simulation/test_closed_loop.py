@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -294,6 +295,12 @@ def test_nmac_alerting_changes_risk_mpc_only() -> None:
         None,
     )
     assert paper.settings.tdc.joint_steps == 10
+    assert tdc.vertical_volume == "ellipsoid"  # as measured; the cylinder is asked for
+    cylinder = dataclasses.replace(settings, risk_mpc_vertical_volume="cylinder")
+    risk = build_monitor(parse_method("risk-mpc"), predictor, DEFAULT, path, 1.0, rng, cylinder)
+    paper = build_monitor(parse_method("mpc"), predictor, DEFAULT, path, 1.0, rng, cylinder)
+    assert risk.settings.tdc.cylinder
+    assert not paper.settings.tdc.cylinder
 
 
 def test_vertical_passes_change_risk_mpc_only_and_hold_it_while_beside() -> None:

@@ -141,6 +141,7 @@ def cone_conflicts(
     aligned: bool,
     trials: int,
     seed: int,
+    cylinder: bool = False,
 ) -> NDArray[np.bool_]:  # pragma: no cover - compiled
     """Conflict flags (B, T) of B cone pairs over T = ``trials`` trials.
 
@@ -153,7 +154,10 @@ def cone_conflicts(
     compare; ``limit_sq`` = D_s². With ``aligned``, candidate (i, i) is the
     segment of relative motion from level i-1 (the vertices for i = 0) to
     level i, checked at its closest point. ``seed``: a non-negative integer;
-    the same seed gives the same flags.
+    the same seed gives the same flags. ``cylinder``: the conflict volume is the
+    cylinder of radius and half-height √``limit_sq`` about the vertical axis (the
+    NMAC cylinder once the vertical is stretched to make its height its radius)
+    instead of the sphere of that radius.
 
     Trials run in blocks of :data:`BLOCK`: per block the draws of each trial
     (its own stream, in the order of a trial at a time), then per cone pair
@@ -253,6 +257,7 @@ def cone_conflicts(
                         limit_sq,
                         points_a,
                         hit,
+                        cylinder,
                     )
                 else:
                     _place(
@@ -291,6 +296,7 @@ def cone_conflicts(
                         limit_sq,
                         nearest,
                         hit,
+                        cylinder,
                     )
                 for s in range(size):
                     out[b, first + s] = hit[s]
@@ -338,21 +344,34 @@ def _pairs_block(
     limit_sq: float,
     nearest: NDArray[np.float64],
     hit: NDArray[np.bool_],
+    cylinder: bool,
 ) -> None:  # pragma: no cover - compiled
     """Any-pair rule: ``hit[s]`` when some candidate level pair of trial s is closer than D_s.
 
     ``nearest`` (BLOCK,) is work space: the smallest squared distance so far, a
-    min-reduction the compiler vectorises (a flag per candidate would not)."""
+    min-reduction the compiler vectorises (a flag per candidate would not). With
+    ``cylinder`` the distance is max(horizontal, vertical): inside the cylinder of radius
+    and half-height D_s when below D_s."""
     nearest[:size] = np.inf
     for n in range(count):
         ax, ay, az = points_a[pair_i[n], 0], points_a[pair_i[n], 1], points_a[pair_i[n], 2]
         bx, by, bz = points_b[pair_j[n], 0], points_b[pair_j[n], 1], points_b[pair_j[n], 2]
-        for s in range(size):
-            dx = ax[s] - bx[s]
-            dy = ay[s] - by[s]
-            dz = az[s] - bz[s]
-            d = dx * dx + dy * dy + dz * dz
-            nearest[s] = d if d < nearest[s] else nearest[s]
+        if cylinder:
+            for s in range(size):
+                dx = ax[s] - bx[s]
+                dy = ay[s] - by[s]
+                dz = az[s] - bz[s]
+                across = dx * dx + dy * dy
+                up = dz * dz
+                d = across if across > up else up
+                nearest[s] = d if d < nearest[s] else nearest[s]
+        else:
+            for s in range(size):
+                dx = ax[s] - bx[s]
+                dy = ay[s] - by[s]
+                dz = az[s] - bz[s]
+                d = dx * dx + dy * dy + dz * dz
+                nearest[s] = d if d < nearest[s] else nearest[s]
         # Every trial of the block already conflicts: the rest cannot change a flag.
         if n % 16 == 15 and nearest[:size].max() < limit_sq:
             break
@@ -381,9 +400,11 @@ def _aligned_block(
     limit_sq: float,
     work: NDArray[np.float64],
     hit: NDArray[np.bool_],
+    cylinder: bool,
 ) -> None:  # pragma: no cover - compiled
     """Time-aligned rule for the block's trials: level by level, the segment of relative
-    motion from the previous placed level to this one, at its closest point.
+    motion from the previous placed level to this one, at its closest point (with
+    ``cylinder``: whether it passes through the cylinder, :func:`_segment_in_cylinder`).
     ``work`` (≥ 2, 3, BLOCK) holds the previous and the current relative position."""
     # A segment's start level is always placed: _needed_levels marks it needed.
     hit[:size] = False
@@ -406,7 +427,16 @@ def _aligned_block(
                 row[s] = (oa + (ra1 * xa[s]) * a1 + (ra2 * ya[s]) * a2) - (
                     ob + (rb1 * xb[s]) * b1 + (rb2 * yb[s]) * b2
                 )
-        if candidates[b, i, i]:
+        if candidates[b, i, i] and cylinder:
+            px, py, pz = previous[0], previous[1], previous[2]
+            cx, cy, cz = current[0], current[1], current[2]
+            for s in range(size):
+                hit[s] |= _segment_in_cylinder(
+                    px[s], py[s], pz[s], cx[s] - px[s], cy[s] - py[s], cz[s] - pz[s], limit_sq
+                )
+            if hit[:size].all():
+                return
+        elif candidates[b, i, i]:
             px, py, pz = previous[0], previous[1], previous[2]
             cx, cy, cz = current[0], current[1], current[2]
             for s in range(size):
@@ -421,6 +451,36 @@ def _aligned_block(
             if hit[:size].all():
                 return
         previous, current = current, previous
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_in_cylinder(
+    px: float, py: float, pz: float, sx: float, sy: float, sz: float, limit_sq: float
+) -> bool:  # pragma: no cover - compiled
+    """Whether p + u·s, u in [0, 1], enters the open cylinder of radius and half-height
+    √``limit_sq`` about the origin's vertical: the u where it is within the radius across
+    (a quadratic) and within the half-height (linear) overlap inside [0, 1]."""
+    low, high = 0.0, 1.0
+    across = sx * sx + sy * sy
+    offset = px * px + py * py - limit_sq
+    if across > 0.0:
+        half = px * sx + py * sy
+        disc = half * half - across * offset
+        if disc <= 0.0:
+            return False
+        root = np.sqrt(disc)
+        low = max(low, (-half - root) / across)
+        high = min(high, (-half + root) / across)
+    elif offset >= 0.0:
+        return False
+    height = np.sqrt(limit_sq)
+    if sz != 0.0:
+        first, second = (-height - pz) / sz, (height - pz) / sz
+        low = max(low, min(first, second))
+        high = min(high, max(first, second))
+    elif abs(pz) >= height:
+        return False
+    return low < high
 
 
 @numba.njit(cache=True, nogil=True)

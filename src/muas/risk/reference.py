@@ -25,7 +25,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from muas.risk.base import RiskEstimate, check_pair
-from muas.risk.tdc import TdcSettings, orthonormal_basis, segment_distance_sq
+from muas.risk.tdc import (
+    TdcSettings,
+    orthonormal_basis,
+    segment_distance_sq,
+    segment_in_cylinder,
+)
 from muas.types import FloatArray
 
 
@@ -157,9 +162,15 @@ class GaussianReference:
             separation = offset[:, None] + noise
             if s.vertical_stretch is not None:
                 separation = separation * np.array([1.0, 1.0, s.vertical_stretch])
-            # Closest approach along the straight segments between sampled times.
-            closest = segment_distance_sq(separation[:, :, :-1], separation[:, :, 1:]).min(axis=-1)
-            hit = closest < s.separation_m**2
+            # Closest approach along the straight segments between sampled times (or, for a
+            # cylindrical volume, whether a segment passes through it).
+            if s.cylinder:
+                hit = segment_in_cylinder(
+                    separation[:, :, :-1], separation[:, :, 1:], s.separation_m
+                ).any(axis=-1)
+            else:
+                closest = segment_distance_sq(separation[:, :, :-1], separation[:, :, 1:])
+                hit = closest.min(axis=-1) < s.separation_m**2
             p[:, start] = np.mean(hit, axis=-1)
             if event:
                 any_window |= hit

@@ -59,6 +59,7 @@ from muas.types import FloatArray
 
 Rule = Literal["any-pair", "time-aligned"]
 Joint = Literal["product", "event"]
+Volume = Literal["ellipsoid", "cylinder"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,12 @@ class TdcSettings:
     this 30.48 m; the ellipsoid lies inside that cylinder, touching it at the
     middle and at the top and bottom). Computed exactly by stretching the vertical
     axis by D_s / this, where the volume is a sphere of radius D_s."""
+    vertical_volume: Volume = "ellipsoid"
+    """The conflict volume's shape with ``vertical_separation_m``: ``ellipsoid`` (inside
+    the cylinder; misses its rims: a pass 141 m across and 26 m above is in the NMAC
+    cylinder, outside the ellipsoid) or ``cylinder`` (D_s across and the vertical
+    separation above and below, exactly the NMAC volume's shape). Both computed exactly
+    in the stretched frame (the cylinder: max(horizontal, vertical) distance below D_s)."""
     vertical_spread_scale: float = 1.0
     """The discs' second semi-axis (the one out of the horizontal plane: vertical for a
     level cone) times this: relative to the horizontal one where the forecast's spread
@@ -125,6 +132,24 @@ class TdcSettings:
             raise MuasInputError(f"unknown TDC rule {self.rule!r} (any-pair, time-aligned)")
         if self.joint not in ("product", "event"):
             raise MuasInputError(f"unknown TDC joint {self.joint!r} (product, event)")
+        if self.vertical_volume not in ("ellipsoid", "cylinder"):
+            raise MuasInputError(
+                f"unknown TDC vertical volume {self.vertical_volume!r} (ellipsoid, cylinder)"
+            )
+        if self.vertical_volume == "cylinder" and self.vertical_separation_m is None:
+            raise MuasInputError("a cylindrical conflict volume needs a vertical separation")
+
+    @property
+    def cylinder(self) -> bool:
+        """Whether the conflict volume is a cylinder (else a sphere or an ellipsoid)."""
+        return self.vertical_volume == "cylinder" and self.vertical_separation_m is not None
+
+    @property
+    def reach_limit_m(self) -> float:
+        """Distance (in the stretched frame) beyond which no point is in the conflict
+        volume: D_s, or D_s·√2 for the cylinder (its rim), the bound of the impossible
+        shortcut; the certain one keeps D_s (the sphere inside the volume)."""
+        return self.separation_m * (math.sqrt(2.0) if self.cylinder else 1.0)
 
     @property
     def vertical_stretch(self) -> float | None:
@@ -294,6 +319,32 @@ def level_centres(cones: Cones) -> FloatArray:
     return result
 
 
+def segment_in_cylinder(start: FloatArray, end: FloatArray, radius: float) -> NDArray[np.bool_]:
+    """Whether segments start→end (..., 3) enter the open cylinder of ``radius`` and
+    half-height ``radius`` about the origin's vertical (the kernel's test, vectorised):
+    the stretch of the segment within the radius across and the one within the
+    half-height overlap."""
+    step = end - start
+    across = step[..., 0] ** 2 + step[..., 1] ** 2
+    offset = start[..., 0] ** 2 + start[..., 1] ** 2 - radius**2
+    half = start[..., 0] * step[..., 0] + start[..., 1] * step[..., 1]
+    disc = half**2 - across * offset
+    moving = across > 0
+    root = np.sqrt(np.maximum(disc, 0.0))
+    safe = np.where(moving, across, 1.0)
+    low = np.where(moving, np.maximum((-half - root) / safe, 0.0), 0.0)
+    high = np.where(moving, np.minimum((-half + root) / safe, 1.0), 1.0)
+    inside = np.where(moving, disc > 0, offset < 0)
+    climbing = step[..., 2] != 0
+    rate = np.where(climbing, step[..., 2], 1.0)
+    first, second = (-radius - start[..., 2]) / rate, (radius - start[..., 2]) / rate
+    low = np.where(climbing, np.maximum(low, np.minimum(first, second)), low)
+    high = np.where(climbing, np.minimum(high, np.maximum(first, second)), high)
+    inside &= climbing | (np.abs(start[..., 2]) < radius)
+    result: NDArray[np.bool_] = inside & (low < high)
+    return result
+
+
 def segment_distance_sq(start: FloatArray, end: FloatArray) -> FloatArray:
     """Squared distance from the origin to segments start→end, (...,) from (..., 3)."""
     step = end - start
@@ -309,12 +360,12 @@ def _candidates(
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Level pairs worth measuring (B, N, N), and entries certain to conflict (B,)."""
     centres_a, centres_b = level_centres(a), level_centres(b)
-    limit = settings.separation_m
+    limit, outer = settings.separation_m, settings.reach_limit_m
     reach_a, reach_b = reach(a, settings), reach(b, settings)
     if settings.rule == "any-pair":
         pair_reach = reach_a[:, :, None] + reach_b[:, None, :]  # (B, N, N)
         gap = np.linalg.norm(centres_a[:, :, None] - centres_b[:, None, :], axis=-1)
-        return gap - pair_reach < limit, (gap + pair_reach < limit).any(axis=(1, 2))
+        return gap - pair_reach < outer, (gap + pair_reach < limit).any(axis=(1, 2))
     # Time-aligned: segment i joins the relative positions at levels i-1 and i
     # (the vertices before level 0); its points move by at most the larger reach.
     # Only the level diagonal is used: the (B, N, N) reach is not built.
@@ -328,7 +379,7 @@ def _candidates(
     n_levels = level_reach.shape[-1]
     possible = np.zeros((level_reach.shape[0], n_levels, n_levels), dtype=bool)
     index = np.arange(n_levels)
-    possible[:, index, index] = gap - segment_reach < limit
+    possible[:, index, index] = gap - segment_reach < outer
     return possible, (gap + segment_reach < limit).any(axis=1)
 
 
@@ -358,6 +409,7 @@ def conflict_probability(
         settings.rule == "time-aligned",
         settings.trials,
         _kernel_seed(rng),
+        settings.cylinder,
     )
     p[todo] = hit.mean(axis=-1)
     return p
@@ -410,6 +462,7 @@ def event_probability(
         settings.rule == "time-aligned",
         settings.trials,
         _kernel_seed(rng),
+        settings.cylinder,
     )
     p[todo] = hit.mean(axis=-1)
     by_window = np.zeros((n_pairs * k, settings.trials), dtype=bool)
@@ -520,7 +573,7 @@ class TdcEstimator:
         if self.settings.rule == "time-aligned":
             # The kernel's bound on the level diagonal only (the (B, N, N) level-pair mask of
             # ``_candidates`` is all False off it under this rule).
-            limit = self.settings.separation_m
+            limit = self.settings.reach_limit_m
             relative = np.concatenate(
                 [
                     (flat_a.vertex - flat_b.vertex)[:, None],

@@ -157,6 +157,8 @@ class CampaignSettings:
         # and round discs (added later; folders flown before them still resume).
         if data["simulation"].get("risk_mpc_vertical_separation_m", 0) is None:
             data["simulation"].pop("risk_mpc_vertical_separation_m")
+        if data["simulation"].get("risk_mpc_vertical_volume") == "ellipsoid":
+            data["simulation"].pop("risk_mpc_vertical_volume")
         if data["simulation"].get("risk_mpc_joint_steps", 0) is None:
             data["simulation"].pop("risk_mpc_joint_steps")
         if data["simulation"].get("risk_mpc_vertical_spread_scale") == 1.0:
@@ -166,6 +168,8 @@ class CampaignSettings:
             tdc.pop("vertical_separation_m")
         if tdc.get("vertical_spread_scale") == 1.0:
             tdc.pop("vertical_spread_scale")
+        if tdc.get("vertical_volume") == "ellipsoid":
+            tdc.pop("vertical_volume")
         if isinstance(self.sensor, WhiteSensor) and monitor.get("sensor_error_in_risk"):
             monitor.pop("sensor_error_in_risk")  # no effect with the white sensor
         result: dict[str, Any] = json.loads(json.dumps(data, default=str))

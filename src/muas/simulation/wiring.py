@@ -23,7 +23,7 @@ from muas.control import (
 from muas.control.risk_mpc import VerticalRule
 from muas.prediction.base import Predictor
 from muas.prediction.priors import SpreadKind
-from muas.risk.tdc import Joint, Rule, TdcSettings
+from muas.risk.tdc import Joint, Rule, TdcSettings, Volume
 from muas.safety import MonitorSettings, NominalPath, SafetyMonitor
 from muas.safety.alerting import AlertFilterSettings, AlertRule, make_alert_rule
 from muas.simulation.methods import Method
@@ -75,6 +75,11 @@ class SimulationSettings:
     """Vertical half-height of ``risk-mpc``'s conflict volume, m
     (``TdcSettings.vertical_separation_m``): ``None`` keeps the sphere of radius D_s;
     with D_s = 152.4 and 30.48 the alert asks about the NMAC volume itself."""
+    risk_mpc_vertical_volume: Volume = "ellipsoid"
+    """Shape of that volume (``TdcSettings.vertical_volume``): the ellipsoid inside the
+    cylinder (what NMAC alerting has been measured with), or the cylinder itself (built in
+    session 15, not yet flown in the loop: the ellipsoid leaves out the cylinder's rims,
+    where 4 of the first 25 NMACs of the encounter-model 10 000 passed)."""
     risk_mpc_joint_steps: int | None = None
     """k of ``risk-mpc``'s P_total (the cones starting 0..k−1 steps ahead, so a look-ahead
     of k − 1 + Tc steps): ``None`` keeps the monitor's (10: 19 s)."""
@@ -97,7 +102,11 @@ def risk_tdc_settings(method: Method, settings: SimulationSettings) -> TdcSettin
     if settings.risk_mpc_separation_m is not None:
         tdc = replace(tdc, separation_m=settings.risk_mpc_separation_m)
     if settings.risk_mpc_vertical_separation_m is not None:
-        tdc = replace(tdc, vertical_separation_m=settings.risk_mpc_vertical_separation_m)
+        tdc = replace(
+            tdc,
+            vertical_separation_m=settings.risk_mpc_vertical_separation_m,
+            vertical_volume=settings.risk_mpc_vertical_volume,
+        )
     if settings.risk_mpc_joint_steps is not None:
         tdc = replace(tdc, joint_steps=settings.risk_mpc_joint_steps)
     if settings.risk_mpc_vertical_spread_scale != 1.0:
