@@ -223,13 +223,9 @@ def test_an_ellipsoidal_volume_counts_only_what_lies_inside_it(rule: str) -> Non
     assert estimate(nmac, outside, rmse=tight).p_total[0] == 0.0
 
 
-@pytest.mark.parametrize("flat", [1.0, 0.3])
-@pytest.mark.parametrize("case", ["head-on", "parallel 50 m", "parallel 100 m", "crossing"])
-def test_the_ellipsoidal_volume_agrees_with_the_reference(case: str, flat: float) -> None:
-    # Wide cones (40 m at the tip; round or flattened discs) against the disk reference
-    # stretched the same way, with intruders 20 m above: the stretch keeps the estimate exact.
-    intruder = CASES[case] + [0.0, 0.0, 20.0]
-    settings = TdcSettings(rule="time-aligned", vertical_spread_scale=flat, **NMAC)  # type: ignore[arg-type]
+def _agrees_with_the_disk_reference(settings: TdcSettings, intruder: np.ndarray):  # type: ignore[no-untyped-def]
+    """The estimate (1 000 trials) against the disk reference's (20 000) with the same
+    settings: per window within three standard errors. Returns the estimate."""
     aligned = estimate(TdcEstimator(settings), intruder, seed=1)
     many = replace(settings, trials=20_000)
     reference = estimate(GaussianReference(many, distribution="disk"), intruder, seed=2)
@@ -237,6 +233,17 @@ def test_the_ellipsoidal_volume_agrees_with_the_reference(case: str, flat: float
     pooled = (ours * 1000 + theirs * 20000) / 21000
     se = np.sqrt(pooled * (1 - pooled) * (1 / 1000 + 1 / 20000))
     assert np.all(np.abs(ours - theirs) <= 3 * se + 1e-12)
+    return aligned
+
+
+@pytest.mark.parametrize("flat", [1.0, 0.3])
+@pytest.mark.parametrize("case", ["head-on", "parallel 50 m", "parallel 100 m", "crossing"])
+def test_the_ellipsoidal_volume_agrees_with_the_reference(case: str, flat: float) -> None:
+    # Wide cones (40 m at the tip; round or flattened discs) against the disk reference
+    # stretched the same way, with intruders 20 m above: the stretch keeps the estimate exact.
+    intruder = CASES[case] + [0.0, 0.0, 20.0]
+    settings = TdcSettings(rule="time-aligned", vertical_spread_scale=flat, **NMAC)  # type: ignore[arg-type]
+    aligned = _agrees_with_the_disk_reference(settings, intruder)
     # Not trivial: the flat volume misses draws that a sphere of the same radius counts.
     sphere = estimate(TdcEstimator(replace(settings, vertical_separation_m=None)), intruder, seed=1)
     assert sphere.p_total[0] > aligned.p_total[0] or sphere.p_total[0] == 1.0
@@ -311,13 +318,7 @@ def test_the_kernel_s_segment_test_is_the_numpy_one_and_brute_force() -> None:
 def test_the_cylindrical_volume_agrees_with_the_reference(case: str) -> None:
     intruder = CASES[case] + [0.0, 0.0, 20.0]
     settings = TdcSettings(rule="time-aligned", vertical_spread_scale=0.5, **CYLINDER)  # type: ignore[arg-type]
-    aligned = estimate(TdcEstimator(settings), intruder, seed=1)
-    many = replace(settings, trials=20_000)
-    reference = estimate(GaussianReference(many, distribution="disk"), intruder, seed=2)
-    ours, theirs = aligned.p_by_start[0], reference.p_by_start[0]
-    pooled = (ours * 1000 + theirs * 20000) / 21000
-    se = np.sqrt(pooled * (1 - pooled) * (1 / 1000 + 1 / 20000))
-    assert np.all(np.abs(ours - theirs) <= 3 * se + 1e-12)
+    aligned = _agrees_with_the_disk_reference(settings, intruder)
     inscribed = estimate(TdcEstimator(replace(settings, vertical_volume="ellipsoid")), intruder, 1)
     assert aligned.p_total[0] >= inscribed.p_total[0]
 

@@ -301,6 +301,10 @@ def test_nmac_alerting_changes_risk_mpc_only() -> None:
     paper = build_monitor(parse_method("mpc"), predictor, DEFAULT, path, 1.0, rng, cylinder)
     assert risk.settings.tdc.cylinder
     assert not paper.settings.tdc.cylinder
+    with pytest.raises(MuasInputError, match="cylindrical conflict volume needs a vertical"):
+        dataclasses.replace(
+            settings, risk_mpc_vertical_separation_m=None, risk_mpc_vertical_volume="cylinder"
+        )
 
 
 def test_vertical_passes_change_risk_mpc_only_and_hold_it_while_beside() -> None:

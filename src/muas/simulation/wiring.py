@@ -77,9 +77,11 @@ class SimulationSettings:
     with D_s = 152.4 and 30.48 the alert asks about the NMAC volume itself."""
     risk_mpc_vertical_volume: Volume = "ellipsoid"
     """Shape of that volume (``TdcSettings.vertical_volume``): the ellipsoid inside the
-    cylinder (what NMAC alerting has been measured with), or the cylinder itself (built in
-    session 15, not yet flown in the loop: the ellipsoid leaves out the cylinder's rims,
-    where 4 of the first 25 NMACs of the encounter-model 10 000 passed)."""
+    cylinder (what NMAC alerting is measured best with), or the cylinder itself: it counts
+    the rims the ellipsoid leaves out (where 4 of the first 25 NMACs of the encounter-model
+    10 000 passed), and at the same threshold alerted more and resolved no more (session
+    15: encounter-model 1 000 NMAC 1 → 2, nuisance alerts 4.6 → 6.3 %). Needs
+    ``risk_mpc_vertical_separation_m``."""
     risk_mpc_joint_steps: int | None = None
     """k of ``risk-mpc``'s P_total (the cones starting 0..k−1 steps ahead, so a look-ahead
     of k − 1 + Tc steps): ``None`` keeps the monitor's (10: 19 s)."""
@@ -90,6 +92,15 @@ class SimulationSettings:
     """Spread of an in-loop physical predictor (no model directory): its prior RMSE(t)
     averaged over generated GA maneuvers, or each forecast's own spread fitted on
     encounter-model traffic (``per-window``, :mod:`muas.prediction.spread`)."""
+
+    def __post_init__(self) -> None:
+        if self.risk_mpc_vertical_volume != "ellipsoid":
+            # The TDC's own check, at once (not in a campaign's workers).
+            replace(
+                self.monitor.tdc,
+                vertical_separation_m=self.risk_mpc_vertical_separation_m,
+                vertical_volume=self.risk_mpc_vertical_volume,
+            )
 
 
 def risk_tdc_settings(method: Method, settings: SimulationSettings) -> TdcSettings:
