@@ -249,11 +249,19 @@ def test_the_ellipsoidal_volume_agrees_with_the_reference(case: str, flat: float
     assert sphere.p_total[0] > aligned.p_total[0] or sphere.p_total[0] == 1.0
 
 
+@pytest.mark.parametrize("volume", ["ellipsoid", "cylinder"])
 @pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
-def test_the_shortcuts_stay_exact_with_an_ellipsoidal_volume(rule: str) -> None:
+def test_the_shortcuts_stay_exact_with_a_flat_volume(rule: str, volume: str) -> None:
     n = 300
     path_a, path_b, rmse = _random_pairs(6, n, 1500.0, (0.1, 0.1), 4.0)
-    settings = TdcSettings(trials=2000, rule=rule, joint="event", vertical_spread_scale=0.3, **NMAC)  # type: ignore[arg-type]
+    settings = TdcSettings(
+        trials=2000,
+        rule=rule,  # type: ignore[arg-type]
+        joint="event",
+        vertical_spread_scale=0.3,
+        vertical_volume=volume,  # type: ignore[arg-type]
+        **NMAC,  # type: ignore[arg-type]
+    )
     estimator = TdcEstimator(settings)
     apart = estimator.impossible(path_a, rmse, path_b, rmse)
     result = estimator.estimate(path_a, rmse, path_b, rmse, np.random.default_rng(0))
@@ -323,30 +331,15 @@ def test_the_cylindrical_volume_agrees_with_the_reference(case: str) -> None:
     assert aligned.p_total[0] >= inscribed.p_total[0]
 
 
-@pytest.mark.parametrize("rule", ["time-aligned", "any-pair"])
-def test_the_shortcuts_stay_exact_with_a_cylindrical_volume(rule: str) -> None:
-    n = 300
-    path_a, path_b, rmse = _random_pairs(6, n, 1500.0, (0.1, 0.1), 4.0)
-    settings = TdcSettings(
-        trials=2000, rule=rule, joint="event", vertical_spread_scale=0.3, **CYLINDER
-    )  # type: ignore[arg-type]
-    estimator = TdcEstimator(settings)
-    apart = estimator.impossible(path_a, rmse, path_b, rmse)
-    result = estimator.estimate(path_a, rmse, path_b, rmse, np.random.default_rng(0))
-    assert np.all(result.p_total[apart] == 0.0)
-    assert 0.2 * n < apart.sum() < n
-    assert np.all(~apart[result.p_total > 0])
-    with pytest.raises(MuasInputError, match="needs a vertical separation"):
-        TdcSettings(vertical_volume="cylinder")
-    with pytest.raises(MuasInputError, match="unknown TDC vertical volume"):
-        TdcSettings(vertical_volume="box", **NMAC)  # type: ignore[arg-type]
-
-
 def test_bad_vertical_separation() -> None:
     with pytest.raises(MuasInputError, match="vertical separation must be a positive distance"):
         TdcSettings(vertical_separation_m=0.0)
     with pytest.raises(MuasInputError, match="vertical spread scale must be positive"):
         TdcSettings(vertical_spread_scale=0.0)
+    with pytest.raises(MuasInputError, match="needs a vertical separation"):
+        TdcSettings(vertical_volume="cylinder")
+    with pytest.raises(MuasInputError, match="unknown TDC vertical volume"):
+        TdcSettings(vertical_volume="box", **NMAC)  # type: ignore[arg-type]
 
 
 def test_a_vertical_spread_equal_to_the_horizontal_one_changes_nothing() -> None:
