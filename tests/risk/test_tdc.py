@@ -373,3 +373,61 @@ def test_a_separate_vertical_spread_agrees_with_the_reference(case: str) -> None
 def test_a_vertical_spread_of_the_wrong_shape_is_refused() -> None:
     with pytest.raises(MuasInputError, match="RMSE shape"):
         TdcEstimator().estimate(OWN, np.stack([RMSE] * 3, -1), OWN, RMSE, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("spread", ["round", "elliptical"])
+def test_cones_are_built_as_the_forecast_says(spread: str) -> None:
+    """Vertex at the start, axis to the point Tc steps on, radius r(t) = scale · RMSE
+    interpolated at each level's fractional step, an orthonormal basis whose first vector
+    is horizontal (a vertical axis included)."""
+    settings = TdcSettings(levels=4, cone_steps=3, radius_scale=2.0)
+    climb = np.asarray([0.0, 0.0, 300.0]) + STEPS[:, None] * np.asarray([0.0, 0.0, 5.0])
+    paths = np.stack([OWN, CASES["crossing"], climb])
+    rmse = np.stack([RMSE, 2 * RMSE, RMSE + 1])
+    if spread == "elliptical":
+        rmse = np.stack([rmse, rmse / 4], axis=-1)
+    starts = np.array([0, 2, 5])
+    cones = build_cones(paths, rmse, starts, settings)
+    rows = np.arange(3)
+    tip = paths[rows, starts + 3]
+    np.testing.assert_array_equal(cones.vertex, paths[rows, starts])
+    np.testing.assert_allclose(cones.length, np.linalg.norm(tip - cones.vertex, axis=1))
+    np.testing.assert_allclose(cones.vertex + cones.length[:, None] * cones.axis, tip)
+    levels = starts[:, None] + np.arange(1, 5) / 4 * 3  # fractional steps of the levels
+    horizontal = rmse if spread == "round" else rmse[..., 0]
+    expected = [2 * np.interp(levels[i], STEPS, horizontal[i]) for i in rows]
+    np.testing.assert_allclose(cones.radius, expected)
+    if spread == "round":
+        assert cones.radius_2 is None
+    else:
+        np.testing.assert_allclose(cones.radius_2, np.asarray(expected) / 4)
+    gram = np.einsum("bik,bjk->bij", cones.basis, cones.basis)
+    np.testing.assert_allclose(gram, np.broadcast_to(np.eye(2), (3, 2, 2)), atol=1e-12)
+    np.testing.assert_allclose(np.einsum("bik,bk->bi", cones.basis, cones.axis), 0, atol=1e-12)
+    np.testing.assert_allclose(cones.basis[:2, 0, 2], 0, atol=1e-12)  # level axes: e1 level
+
+
+@pytest.mark.parametrize("vertical", [None, 30.48])
+def test_the_estimator_s_cones_are_build_cones_then_stretched(vertical: float | None) -> None:
+    """The estimator's fused cone builder is :func:`build_cones` per start and
+    :func:`stretch_vertical`, to the last bit."""
+    from muas.risk.tdc import stretch_vertical
+
+    settings = TdcSettings(joint_steps=4, separation_m=152.4, vertical_separation_m=vertical)
+    paths = np.stack([OWN, CASES["head-on"]])
+    rmse = np.stack([np.stack([RMSE, RMSE / 3], -1), np.stack([RMSE * 2, RMSE], -1)])
+    own, intruder = TdcEstimator(settings)._cones(paths, rmse, paths[::-1], rmse[::-1])
+    starts = np.broadcast_to(np.arange(4), (2, 4))
+    for fused, (path_, rmse_) in ((own, (paths, rmse)), (intruder, (paths[::-1], rmse[::-1]))):
+        direct = build_cones(
+            np.repeat(path_[:, None], 4, axis=1),
+            np.repeat(rmse_[:, None], 4, axis=1),
+            starts,
+            settings,
+        )
+        if vertical is not None:
+            direct = stretch_vertical(direct, 152.4 / vertical)
+        for name in ("vertex", "axis", "length", "radius", "radius_2", "basis"):
+            np.testing.assert_array_equal(
+                getattr(fused, name), getattr(direct, name).reshape(getattr(fused, name).shape)
+            )

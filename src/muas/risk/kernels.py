@@ -506,3 +506,173 @@ def _needed_levels(
                     needed_a[b, i - 1] = True
                     needed_b[b, i - 1] = True
     return counts, needed_a, needed_b
+
+
+@numba.njit(cache=True, nogil=True)
+def cone_arrays(
+    path: NDArray[np.float64],
+    rmse: NDArray[np.float64],
+    source: NDArray[np.int64],
+    start: NDArray[np.int64],
+    cone_steps: int,
+    levels: int,
+    radius_scale: float,
+    spread_scale: float,
+    stretch: float,
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+]:  # pragma: no cover - compiled
+    """The cones of :func:`muas.risk.tdc.build_cones` (then stretched by
+    :func:`muas.risk.tdc.stretch_vertical` when ``stretch`` is not 1), computed in one
+    pass, with the same arithmetic in the same order (equal to the last bit).
+
+    ``path`` (P, S, 3), ``rmse`` (P, S, 2) (the horizontal and vertical per-axis RMSE;
+    give one RMSE twice for round discs), cone m from ``path[source[m]]`` starting at
+    ``start[m]`` (M,). Returns vertex, axis (M, 3), length (M,), radius, second radius
+    (M, N) and basis (M, 2, 3), as :class:`muas.risk.tdc.Cones` holds them.
+    """
+    n_cones, steps = source.shape[0], path.shape[1]
+    vertex = np.empty((n_cones, 3))
+    axis = np.empty((n_cones, 3))
+    length = np.empty(n_cones)
+    radius = np.empty((n_cones, levels))
+    second = np.empty((n_cones, levels))
+    basis = np.empty((n_cones, 2, 3))
+    d = np.empty(3)
+    first = np.empty(3)
+    for m in range(n_cones):
+        p, s = source[m], start[m]
+        for k in range(3):
+            vertex[m, k] = path[p, s, k]
+            d[k] = path[p, s + cone_steps, k] - vertex[m, k]
+        size = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        for k in range(3):
+            axis[m, k] = d[k] / max(size, 1e-12) if size > 1e-9 else (1.0 if k == 0 else 0.0)
+        length[m] = size
+        for i in range(levels):
+            at = s + ((i + 1) / levels) * cone_steps
+            lower = int(np.floor(at))
+            upper = min(lower + 1, steps - 1)
+            weight = at - lower
+            radius[m, i] = radius_scale * (
+                (1 - weight) * rmse[p, lower, 0] + weight * rmse[p, upper, 0]
+            )
+            second[m, i] = (
+                radius_scale * ((1 - weight) * rmse[p, lower, 1] + weight * rmse[p, upper, 1])
+            ) * spread_scale
+        # orthonormal_basis: the first vector horizontal (axis × up), else axis × east.
+        h0, h1 = axis[m, 1], -axis[m, 0]
+        if np.sqrt(h0 * h0 + h1 * h1) > 1e-9:
+            first[0], first[1], first[2] = h0, h1, 0.0
+        else:
+            first[0], first[1], first[2] = 0.0, axis[m, 2], -axis[m, 1]
+        scale = np.sqrt(first[0] * first[0] + first[1] * first[1] + first[2] * first[2])
+        for k in range(3):
+            first[k] = first[k] / scale
+            basis[m, 0, k] = first[k]
+        a0, a1, a2 = axis[m, 0], axis[m, 1], axis[m, 2]
+        basis[m, 1, 0] = a1 * first[2] - a2 * first[1]
+        basis[m, 1, 1] = a2 * first[0] - a0 * first[2]
+        basis[m, 1, 2] = a0 * first[1] - a1 * first[0]
+        if stretch != 1.0:
+            vertex[m, 2] = vertex[m, 2] * stretch
+            for k in range(3):
+                d[k] = axis[m, k] * length[m]
+            d[2] = d[2] * stretch
+            size = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            for k in range(3):
+                axis[m, k] = d[k] / max(size, 1e-12) if size > 1e-9 else (1.0 if k == 0 else 0.0)
+            length[m] = size
+            basis[m, 0, 2] = basis[m, 0, 2] * stretch
+            basis[m, 1, 2] = basis[m, 1, 2] * stretch
+    return vertex, axis, length, radius, second, basis
+
+
+@numba.njit(cache=True, nogil=True)
+def disc_reach(
+    radius: NDArray[np.float64], second: NDArray[np.float64], basis: NDArray[np.float64]
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """(M, N): :func:`muas.risk.tdc.reach` of elliptical discs or a stretched basis — the
+    largest singular value of each level's [r₁·e₁, r₂·e₂], the same arithmetic."""
+    n_cones, levels = radius.shape
+    out = np.empty((n_cones, levels))
+    for m in range(n_cones):
+        for i in range(levels):
+            r1, r2 = radius[m, i], second[m, i]
+            u0, u1, u2 = r1 * basis[m, 0, 0], r1 * basis[m, 0, 1], r1 * basis[m, 0, 2]
+            v0, v1, v2 = r2 * basis[m, 1, 0], r2 * basis[m, 1, 1], r2 * basis[m, 1, 2]
+            a = u0 * u0 + u1 * u1 + u2 * u2
+            b = u0 * v0 + u1 * v1 + u2 * v2
+            c = v0 * v0 + v1 * v1 + v2 * v2
+            half = (a - c) / 2
+            out[m, i] = np.sqrt((a + c) / 2 + np.sqrt(half * half + b * b))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def candidate_levels(
+    vertex_a: NDArray[np.float64],
+    axis_a: NDArray[np.float64],
+    length_a: NDArray[np.float64],
+    reach_a: NDArray[np.float64],
+    vertex_b: NDArray[np.float64],
+    axis_b: NDArray[np.float64],
+    length_b: NDArray[np.float64],
+    reach_b: NDArray[np.float64],
+    limit: float,
+    outer: float,
+    aligned: bool,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:  # pragma: no cover - compiled
+    """:func:`muas.risk.tdc._candidates` in one pass (the same arithmetic in the same
+    order): the level pairs worth measuring (B, N, N) and the pairs certain to conflict
+    (B,), from the cones' vertices, axes (B, 3), lengths (B,) and disc reaches (B, N)."""
+    n_batch, levels = reach_a.shape
+    possible = np.zeros((n_batch, levels, levels), dtype=np.bool_)
+    certain = np.zeros(n_batch, dtype=np.bool_)
+    centre_a = np.empty((levels, 3))
+    centre_b = np.empty((levels, 3))
+    for b in range(n_batch):
+        for i in range(levels):
+            fraction = (i + 1) / levels
+            along_a, along_b = length_a[b] * fraction, length_b[b] * fraction
+            for k in range(3):
+                centre_a[i, k] = vertex_a[b, k] + along_a * axis_a[b, k]
+                centre_b[i, k] = vertex_b[b, k] + along_b * axis_b[b, k]
+        if not aligned:
+            for i in range(levels):
+                for j in range(levels):
+                    d0 = centre_a[i, 0] - centre_b[j, 0]
+                    d1 = centre_a[i, 1] - centre_b[j, 1]
+                    d2 = centre_a[i, 2] - centre_b[j, 2]
+                    gap = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                    pair_reach = reach_a[b, i] + reach_b[b, j]
+                    possible[b, i, j] = gap - pair_reach < outer
+                    certain[b] |= gap + pair_reach < limit
+            continue
+        # Time-aligned: segment i from the relative position at level i-1 (the vertices
+        # before level 0) to level i; its points move by at most the larger reach.
+        p0 = vertex_a[b, 0] - vertex_b[b, 0]
+        p1 = vertex_a[b, 1] - vertex_b[b, 1]
+        p2 = vertex_a[b, 2] - vertex_b[b, 2]
+        previous_reach = 0.0
+        for i in range(levels):
+            q0 = centre_a[i, 0] - centre_b[i, 0]
+            q1 = centre_a[i, 1] - centre_b[i, 1]
+            q2 = centre_a[i, 2] - centre_b[i, 2]
+            s0, s1, s2 = q0 - p0, q1 - p1, q2 - p2
+            length_sq = s0 * s0 + s1 * s1 + s2 * s2
+            along = -(p0 * s0 + p1 * s1 + p2 * s2) / (length_sq if length_sq > 0 else 1.0)
+            along = min(max(along, 0.0), 1.0)
+            c0, c1, c2 = p0 + along * s0, p1 + along * s1, p2 + along * s2
+            gap = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+            level_reach = reach_a[b, i] + reach_b[b, i]
+            segment_reach = max(level_reach, previous_reach)
+            possible[b, i, i] = gap - segment_reach < outer
+            certain[b] |= gap + segment_reach < limit
+            p0, p1, p2, previous_reach = q0, q1, q2, level_reach
+    return possible, certain

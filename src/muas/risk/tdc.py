@@ -54,7 +54,7 @@ from numpy.typing import NDArray
 
 from muas.errors import MuasInputError
 from muas.risk.base import RiskEstimate, check_pair
-from muas.risk.kernels import cone_conflicts
+from muas.risk.kernels import candidate_levels, cone_arrays, cone_conflicts, disc_reach
 from muas.types import FloatArray
 
 Rule = Literal["any-pair", "time-aligned"]
@@ -237,12 +237,13 @@ def reach(cones: Cones, settings: TdcSettings) -> FloatArray:
     to stay exact."""
     if cones.radius_2 is None and settings.vertical_stretch is None:
         return cones.radius
-    e1, e2 = cones.basis[..., None, 0, :], cones.basis[..., None, 1, :]  # (..., 1, 3)
-    r1, r2 = cones.radius[..., None], cones.second_radius[..., None]  # (..., N, 1)
-    u, v = r1 * e1, r2 * e2  # (..., N, 3)
-    a, b, c = np.sum(u * u, -1), np.sum(u * v, -1), np.sum(v * v, -1)
-    # √ of the larger eigenvalue of the 2 × 2 Gram matrix [[a, b], [b, c]].
-    result: FloatArray = np.sqrt((a + c) / 2 + np.sqrt(((a - c) / 2) ** 2 + b**2))
+    shape = cones.radius.shape
+    c = np.ascontiguousarray
+    result: FloatArray = disc_reach(
+        c(cones.radius.reshape(-1, shape[-1])),
+        c(cones.second_radius.reshape(-1, shape[-1])),
+        c(cones.basis.reshape(-1, 2, 3)),
+    ).reshape(shape)
     return result
 
 
@@ -262,36 +263,46 @@ def build_cones(
         Cones with vertex ``path[start]`` and axis toward ``path[start + Tc]``.
     """
     steps = path.shape[-2]
-    start = np.broadcast_to(np.asarray(start, dtype=int), path.shape[:-2])
+    batch = path.shape[:-2]
+    start = np.broadcast_to(np.asarray(start, dtype=np.int64), batch)
     end = start + settings.cone_steps
     if (end > steps - 1).any():
         raise MuasInputError(
             f"the forecast has {steps - 1} steps; a cone of {settings.cone_steps} steps "
             f"starting {int(start.max())} ahead needs {int(end.max())}"
         )
-    vertex = np.take_along_axis(path, start[..., None, None], axis=-2)[..., 0, :]
-    tip = np.take_along_axis(path, end[..., None, None], axis=-2)[..., 0, :]
-    d = tip - vertex
-    length = np.linalg.norm(d, axis=-1)
-    axis = np.where(length[..., None] > 1e-9, d / np.maximum(length, 1e-12)[..., None], [1.0, 0, 0])
-    fractions = np.arange(1, settings.levels + 1) / settings.levels  # t_i / L
-    at = start[..., None] + fractions * settings.cone_steps  # fractional step of each level
-    lower = np.floor(at).astype(int)
-    upper = np.minimum(lower + 1, steps - 1)
-    weight = at - lower
-
-    def at_levels(values: FloatArray) -> FloatArray:
-        below = np.take_along_axis(values, lower, axis=-1)
-        above = np.take_along_axis(values, upper, axis=-1)
-        result: FloatArray = settings.radius_scale * ((1 - weight) * below + weight * above)
-        return result
-
     anisotropic = rmse.ndim == path.ndim
-    radius = at_levels(rmse[..., 0] if anisotropic else rmse)
-    radius_2 = at_levels(rmse[..., 1]) if anisotropic else None
-    if settings.vertical_spread_scale != 1.0:
-        radius_2 = (radius if radius_2 is None else radius_2) * settings.vertical_spread_scale
-    return Cones(vertex, axis, length, radius, orthonormal_basis(axis), radius_2)
+    flat_path = np.ascontiguousarray(path, dtype=np.float64).reshape(-1, steps, 3)
+    count = flat_path.shape[0]
+    vertex, axis, length, radius, second, basis = cone_arrays(
+        flat_path,
+        _spread_pairs(rmse.reshape(count, steps, *rmse.shape[path.ndim - 1 :])),
+        np.arange(count, dtype=np.int64),
+        np.ascontiguousarray(start.reshape(count)),
+        settings.cone_steps,
+        settings.levels,
+        settings.radius_scale,
+        settings.vertical_spread_scale,
+        1.0,
+    )
+    round_discs = not anisotropic and settings.vertical_spread_scale == 1.0
+    n = settings.levels
+    return Cones(
+        vertex.reshape(*batch, 3),
+        axis.reshape(*batch, 3),
+        length.reshape(batch),
+        radius.reshape(*batch, n),
+        basis.reshape(*batch, 2, 3),
+        None if round_discs else second.reshape(*batch, n),
+    )
+
+
+def _spread_pairs(rmse: FloatArray) -> FloatArray:
+    """(P, S, 2) contiguous: the horizontal and vertical RMSE, from (P, S) (the same RMSE
+    for both: round discs) or (P, S, 2)."""
+    if rmse.ndim == 2:
+        rmse = np.stack([rmse, rmse], axis=-1)
+    return np.ascontiguousarray(rmse, dtype=np.float64)
 
 
 def sample_cones(cones: Cones, trials: int, rng: np.random.Generator) -> FloatArray:
@@ -358,29 +369,33 @@ def segment_distance_sq(start: FloatArray, end: FloatArray) -> FloatArray:
 def _candidates(
     a: Cones, b: Cones, settings: TdcSettings
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """Level pairs worth measuring (B, N, N), and entries certain to conflict (B,)."""
-    centres_a, centres_b = level_centres(a), level_centres(b)
-    limit, outer = settings.separation_m, settings.reach_limit_m
-    reach_a, reach_b = reach(a, settings), reach(b, settings)
-    if settings.rule == "any-pair":
-        pair_reach = reach_a[:, :, None] + reach_b[:, None, :]  # (B, N, N)
-        gap = np.linalg.norm(centres_a[:, :, None] - centres_b[:, None, :], axis=-1)
-        return gap - pair_reach < outer, (gap + pair_reach < limit).any(axis=(1, 2))
-    # Time-aligned: segment i joins the relative positions at levels i-1 and i
-    # (the vertices before level 0); its points move by at most the larger reach.
-    # Only the level diagonal is used: the (B, N, N) reach is not built.
-    relative = np.concatenate([(a.vertex - b.vertex)[:, None], centres_a - centres_b], axis=1)
-    gap = np.sqrt(segment_distance_sq(relative[:, :-1], relative[:, 1:]))  # (B, N)
-    level_reach = reach_a + reach_b
-    segment_reach = np.maximum(
-        level_reach,
-        np.concatenate([np.zeros_like(level_reach[:, :1]), level_reach[:, :-1]], axis=1),
+    """Level pairs worth measuring (B, N, N), and entries certain to conflict (B,).
+
+    Any-pair: level pair (i, j) when the level centres are within D_s (the cylinder: its
+    rim, ``reach_limit_m``) plus both discs' reach; time-aligned: only the diagonal, the
+    segment of relative motion from level i-1 (the vertices before level 0) to level i,
+    whose points move by at most the larger reach of its ends. Certain: some level pair
+    (segment) within D_s even with both points at the edge of their discs."""
+    possible, certain = candidate_levels(
+        *_placement(a),
+        np.ascontiguousarray(reach(a, settings), dtype=np.float64),
+        *_placement(b),
+        np.ascontiguousarray(reach(b, settings), dtype=np.float64),
+        settings.separation_m,
+        settings.reach_limit_m,
+        settings.rule == "time-aligned",
     )
-    n_levels = level_reach.shape[-1]
-    possible = np.zeros((level_reach.shape[0], n_levels, n_levels), dtype=bool)
-    index = np.arange(n_levels)
-    possible[:, index, index] = gap - segment_reach < outer
-    return possible, (gap + segment_reach < limit).any(axis=1)
+    return possible, certain
+
+
+def _placement(cones: Cones) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Contiguous vertex (B, 3), axis (B, 3) and length (B,): where the levels lie."""
+    c = np.ascontiguousarray
+    return (
+        c(cones.vertex, dtype=np.float64),
+        c(cones.axis, dtype=np.float64),
+        c(cones.length, dtype=np.float64),
+    )
 
 
 def conflict_probability(
@@ -489,13 +504,10 @@ def _arrays(
     return c(cones.vertex), c(cones.axis), c(cones.length), radius, second, c(cones.basis)
 
 
-def _per_start(values: FloatArray, starts: int) -> FloatArray:
-    """(P, ...) -> (P, starts, ...): the same forecast for every cone start."""
-    return np.broadcast_to(values[:, None], (values.shape[0], starts, *values.shape[1:]))
-
-
 def _select(cones: Cones, mask: NDArray[np.bool_]) -> Cones:
     """Entries of ``mask`` (over the leading axes), flattened to one batch axis."""
+    if mask.ndim == 1 and cones.length.ndim == 1 and mask.all():
+        return cones  # every entry, already one batch axis: no copies
     return Cones(
         cones.vertex[mask],
         cones.axis[mask],
@@ -539,22 +551,38 @@ class TdcEstimator:
     def _cones(
         self, path_a: FloatArray, rmse_a: FloatArray, path_b: FloatArray, rmse_b: FloatArray
     ) -> tuple[Cones, Cones]:
-        """Both aircraft's cones per (pair, start), flattened to (P·k,)."""
+        """Both aircraft's cones per (pair, start), flattened to (P·k,) pair-major, in the
+        stretched frame where the conflict volume has one: :func:`build_cones` and
+        :func:`stretch_vertical`, fused in one compiled pass (their per-call numpy
+        overhead was most of a one-pair estimate)."""
         s = self.settings
-        k, n_pairs = s.joint_steps, path_a.shape[0]
-        # Batch (pair, start): cones starting 0..k−1 steps ahead.
-        grid = np.broadcast_to(np.arange(k), (n_pairs, k))
-        # Both aircraft's cones in one call (the cost is numpy's per-call overhead).
-        both = build_cones(
-            _per_start(np.concatenate([path_a, path_b]), k),
-            _per_start(np.concatenate([rmse_a, rmse_b]), k),
-            np.concatenate([grid, grid]),
-            s,
-        )
-        if s.vertical_stretch is not None:
-            both = stretch_vertical(both, s.vertical_stretch)
-        own_rows = np.repeat(np.arange(2 * n_pairs) < n_pairs, k).reshape(2 * n_pairs, k)
-        return _select(both, own_rows), _select(both, ~own_rows)
+        k, n_pairs, steps = s.joint_steps, path_a.shape[0], path_a.shape[1]
+        needed = k - 1 + s.cone_steps
+        if needed > steps - 1:
+            raise MuasInputError(
+                f"the forecast has {steps - 1} steps; a cone of {s.cone_steps} steps "
+                f"starting {k - 1} ahead needs {needed}"
+            )
+        source = np.repeat(np.arange(n_pairs, dtype=np.int64), k)
+        start = np.tile(np.arange(k, dtype=np.int64), n_pairs)
+        stretch = 1.0 if s.vertical_stretch is None else s.vertical_stretch
+        round_discs = rmse_a.ndim == 2 and s.vertical_spread_scale == 1.0
+
+        def cones(path: FloatArray, rmse: FloatArray) -> Cones:
+            vertex, axis, length, radius, second, basis = cone_arrays(
+                np.ascontiguousarray(path, dtype=np.float64),
+                _spread_pairs(rmse),
+                source,
+                start,
+                s.cone_steps,
+                s.levels,
+                s.radius_scale,
+                s.vertical_spread_scale,
+                stretch,
+            )
+            return Cones(vertex, axis, length, radius, basis, None if round_discs else second)
+
+        return cones(path_a, rmse_a), cones(path_b, rmse_b)
 
     def impossible(
         self, path_a: FloatArray, rmse_a: FloatArray, path_b: FloatArray, rmse_b: FloatArray
@@ -570,22 +598,6 @@ class TdcEstimator:
         if n_pairs == 0:
             return np.zeros(0, dtype=bool)
         flat_a, flat_b = self._cones(path_a, rmse_a, path_b, rmse_b)
-        if self.settings.rule == "time-aligned":
-            # The kernel's bound on the level diagonal only (the (B, N, N) level-pair mask of
-            # ``_candidates`` is all False off it under this rule).
-            limit = self.settings.reach_limit_m
-            relative = np.concatenate(
-                [
-                    (flat_a.vertex - flat_b.vertex)[:, None],
-                    level_centres(flat_a) - level_centres(flat_b),
-                ],
-                axis=1,
-            )
-            gap = np.sqrt(segment_distance_sq(relative[:, :-1], relative[:, 1:]))
-            level_reach = reach(flat_a, self.settings) + reach(flat_b, self.settings)
-            previous = np.concatenate([np.zeros_like(level_reach[:, :1]), level_reach[:, :-1]], 1)
-            possible = gap - np.maximum(level_reach, previous) < limit
-        else:
-            possible, _ = _candidates(flat_a, flat_b, self.settings)
+        possible, _ = _candidates(flat_a, flat_b, self.settings)
         result: NDArray[np.bool_] = np.logical_not(possible.reshape(n_pairs, -1).any(axis=1))
         return result
