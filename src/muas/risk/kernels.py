@@ -106,18 +106,23 @@ def _fill_discs(
             for s in range(size):  # the rejected trials, listed without a branch
                 retry[n_retry] = s
                 n_retry += not accepted[s]
-            for m in range(n_retry):
-                s = retry[m]
-                a, b = s0[s], s1[s]
-                while True:
-                    word, a, b = _step(a, b)
+            while n_retry > 0:
+                # One more try for each trial still outside the disc, listed again without a
+                # branch (a write at n_next <= m never clobbers an entry not yet read): a
+                # rejected point is overwritten by its trial's next try. Per trial the same
+                # draws in the same order as a loop until accepted, which mispredicted a
+                # branch at every try and cost twice the first pass.
+                n_next = 0
+                for m in range(n_retry):
+                    s = retry[m]
+                    word, s0[s], s1[s] = _step(s0[s], s1[s])
                     # Through int64 (exact below 2^32): uint64 -> float is the slower one.
                     x = float(np.int64(word >> np.uint64(32))) * _TO_UNIT - 1.0
                     y = float(np.int64(word & np.uint64(0xFFFFFFFF))) * _TO_UNIT - 1.0
-                    if x * x + y * y < 1.0:
-                        xs[s], ys[s] = x, y
-                        break
-                s0[s], s1[s] = a, b
+                    xs[s], ys[s] = x, y
+                    retry[n_next] = s
+                    n_next += not (x * x + y * y < 1.0)
+                n_retry = n_next
 
 
 @numba.njit(cache=True, nogil=True)
