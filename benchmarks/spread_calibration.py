@@ -13,7 +13,8 @@ its errors (``rms`` and ``coverage`` targets), beside the in-loop priors
 (``prior-averaged``, ``prior-per-window``: :mod:`muas.prediction.priors`, fitted on
 other traffic, and ``prior-per-window-hv``, its horizontal and vertical spreads apart,
 scored per axis group: ``axes`` ``h`` the x, y errors, ``v`` the z errors; every other
-row ``xyz``); on the test windows we print the
+row ``xyz``), and (c) ``per-window-hv-coverage``: the horizontal and vertical spreads
+fitted on the validation windows, as ``muas train`` fits them; on the test windows we print the
 share of per-axis errors inside the nominal 68 % and 95 % intervals (a per-window
 model's with its own multipliers, the averaged RMSE(t)'s Gaussian) and the
 Gaussian negative log-likelihood per axis (lower is better), overall and per group.
@@ -143,6 +144,19 @@ def main() -> None:
             ("prior-per-window-hv", "h", error[..., :2], forecast.rmse, forecast.interval_z),
             ("prior-per-window-hv", "v", error[..., 2:], forecast.vertical_rmse, vertical_z),
         ]
+        # The same two fitted on these flights' validation windows, as ``muas train`` fits
+        # them for a model directory (``per-window-hv`` from the user's own traffic).
+        for axes, columns in (("horizontal", slice(0, 2)), ("vertical", slice(2, 3))):
+            model = fit_spread(val.history, val.future, val_mean, axes=axes)  # type: ignore[arg-type]
+            parts.append(
+                (
+                    "per-window-hv-coverage",
+                    axes[0],
+                    error[..., columns],
+                    model.spread(test.history),
+                    model.interval_z,
+                )
+            )
         for mode, axes, err, spread, interval_z in parts:
             for name in ["all", *sorted(set(group) - {"all"})]:
                 mask = np.ones(len(group), bool) if name == "all" else group == name

@@ -92,6 +92,33 @@ def test_save_and_load_give_identical_forecasts(
         after = loaded.predictor(name, "per-window").forecast(history)
         np.testing.assert_allclose(after.rmse, before.rmse, rtol=1e-9, err_msg=name)
         np.testing.assert_array_equal(after.mean, loaded.predictors[name].forecast(history).mean)
+    # And the horizontal and vertical ones apart (per-window-hv), the learned ones included.
+    assert sorted(loaded.spreads_hv) == sorted(small_bundle.predictors)
+    for name in small_bundle.predictors:
+        before = small_bundle.predictor(name, "per-window-hv").forecast(history)
+        after = loaded.predictor(name, "per-window-hv").forecast(history)
+        assert after.vertical_rmse is not None
+        assert before.vertical_rmse is not None
+        np.testing.assert_allclose(after.rmse, before.rmse, rtol=1e-9, err_msg=name)
+        np.testing.assert_allclose(after.vertical_rmse, before.vertical_rmse, rtol=1e-9)
+
+
+def test_a_model_directory_from_before_the_hv_spreads_refuses_them_only(
+    saved_bundle: Path, tmp_path: Path
+) -> None:
+    copy = tmp_path / "older"
+    copy.mkdir()
+    for item in saved_bundle.iterdir():
+        (copy / item.name).write_bytes(item.read_bytes())
+    config = json.loads((copy / "config.json").read_text())
+    del config["spread_horizontal"], config["spread_vertical"]
+    (copy / "config.json").write_text(json.dumps(config))
+    loaded = load_bundle(copy)
+    assert loaded.spreads_hv == {}
+    assert sorted(loaded.spreads) == sorted(loaded.predictors)
+    assert loaded.predictor("lstm", "per-window").forecast(np.ones((10, 3))).vertical_rmse is None
+    with pytest.raises(MuasInputError, match="'lstm' model has no per-window-hv spread"):
+        loaded.predictor("lstm", "per-window-hv")
 
 
 def test_a_model_directory_without_spreads_loads_averaged_only(
@@ -223,3 +250,28 @@ def test_an_unknown_loss_is_refused_by_name() -> None:
         TrainSettings(loss="l1")  # type: ignore[arg-type]
     with pytest.raises(MuasInputError, match="unknown loss 'l1'"):
         TrainingPlan(loss="l1")  # type: ignore[arg-type]
+
+
+def test_a_learned_predictor_flies_nmac_alerting_with_its_own_hv_spreads(
+    saved_bundle: Path, tmp_path: Path
+) -> None:
+    """With a directory's per-window-hv spreads a learned forecast can drive the NMAC-volume
+    alert (its horizontal and vertical spreads apart), as a physical predictor's prior does."""
+    out = tmp_path / "sim"
+    args = ["--model-dir", str(saved_bundle), "--method", "risk-mpc:lstm", "--risk-volume", "nmac"]
+    result = subprocess.run(
+        [sys.executable, "-m", "muas.cli.main", "simulate", *args, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert (metrics["predictor"], metrics["risk_volume"], metrics["spread"]) == (
+        "lstm",
+        "nmac",
+        "per-window-hv",
+    )
+    assert metrics["success"]
+    assert metrics["alert_time_s"] is not None

@@ -134,6 +134,11 @@ class ModelBundle:
     spreads: dict[str, SpreadModel] = field(default_factory=dict)
     """Per-window spread of each predictor fitted on the validation split
     (:mod:`muas.prediction.spread`); absent where validation was too small."""
+    spreads_hv: dict[str, tuple[SpreadModel, SpreadModel]] = field(default_factory=dict)
+    """Each predictor's horizontal and vertical per-window spreads, fitted apart on the
+    validation split (``per-window-hv``: what the NMAC volume, 500 ft across and only
+    ±100 ft high, needs); absent where validation was too small or the directory
+    predates them."""
 
     def predictor(self, name: str, spread: SpreadKind = "averaged") -> Predictor:
         """The predictor ``name`` with its averaged RMSE(t), or each forecast's own spread.
@@ -147,10 +152,14 @@ class ModelBundle:
         if kind == "averaged":
             return self.predictors[name]
         if kind == "per-window-hv":
-            raise MuasInputError(
-                "the per-window-hv spread is the physical predictors' prior only; a model "
-                "directory's predictors have per-window or averaged spreads"
-            )
+            if name not in self.spreads_hv:
+                raise MuasInputError(
+                    f"the {name!r} model has no per-window-hv spread (its validation split "
+                    "was too small, or the directory predates it): retrain with 'muas train', "
+                    "or use --spread per-window or averaged"
+                )
+            horizontal, vertical = self.spreads_hv[name]
+            return WithSpread(self.predictors[name], horizontal, vertical)
         if name not in self.spreads:
             raise MuasInputError(
                 f"the {name!r} model has no per-window spread (its validation split was too "
@@ -160,18 +169,25 @@ class ModelBundle:
         return WithSpread(self.predictors[name], self.spreads[name])
 
 
-def fit_spreads(predictors: dict[str, Predictor], val: Windows) -> dict[str, SpreadModel]:
-    """Each predictor's per-window spread fitted on the validation windows (those with
-    too few windows to fit are left out, and logged)."""
+def fit_spreads(
+    predictors: dict[str, Predictor], val: Windows
+) -> tuple[dict[str, SpreadModel], dict[str, tuple[SpreadModel, SpreadModel]]]:
+    """Each predictor's per-window spreads fitted on the validation windows: per axis over
+    all three, and the horizontal and vertical ones apart (predictors with too few windows
+    to fit are left out, and logged)."""
     spreads: dict[str, SpreadModel] = {}
+    spreads_hv: dict[str, tuple[SpreadModel, SpreadModel]] = {}
     for name, predictor in predictors.items():
+        predicted = predictor.forecast(val.history).mean
         try:
-            spreads[name] = fit_spread(
-                val.history, val.future, predictor.forecast(val.history).mean
+            spreads[name] = fit_spread(val.history, val.future, predicted)
+            spreads_hv[name] = (
+                fit_spread(val.history, val.future, predicted, axes="horizontal"),
+                fit_spread(val.history, val.future, predicted, axes="vertical"),
             )
         except ValueError as error:
             log.info("%s: no per-window spread: %s", name, error)
-    return spreads
+    return spreads, spreads_hv
 
 
 def train_settings(plan: TrainingPlan, architecture: str) -> TrainSettings:
@@ -306,5 +322,7 @@ def train_models(
         predictors["ekf-lstm"] = fused
         bundle.fusion = choice
         log.info("ekf-lstm: %s", choice.reason)
-    bundle.spreads.update(fit_spreads(predictors, val))
+    spreads, spreads_hv = fit_spreads(predictors, val)
+    bundle.spreads.update(spreads)
+    bundle.spreads_hv.update(spreads_hv)
     return bundle

@@ -84,6 +84,8 @@ def save_bundle(bundle: ModelBundle, directory: str | Path) -> Path:
         "logs": {name: log.to_dict() for name, log in bundle.logs.items()},
         "data": bundle.data,
         "spread": {name: model.to_dict() for name, model in bundle.spreads.items()},
+        "spread_horizontal": {name: h.to_dict() for name, (h, _) in bundle.spreads_hv.items()},
+        "spread_vertical": {name: v.to_dict() for name, (_, v) in bundle.spreads_hv.items()},
     }
     fused = bundle.predictors.get("ekf-lstm")
     if isinstance(fused, EkfLstmPredictor):
@@ -193,6 +195,16 @@ def load_bundle(directory: str | Path) -> ModelBundle:
             for name, entry in config.get("spread", {}).items()
             if name in predictors
         }
+        # And before the horizontal and vertical ones apart (no per-window-hv spread).
+        horizontal, vertical = (
+            config.get("spread_horizontal", {}),
+            config.get("spread_vertical", {}),
+        )
+        spreads_hv = {
+            name: (SpreadModel.from_dict(horizontal[name]), SpreadModel.from_dict(vertical[name]))
+            for name in horizontal
+            if name in vertical and name in predictors
+        }
     except (ValueError, KeyError, TypeError) as exc:
         raise ModelDirError(f"{directory}: unreadable per-window spread: {exc}") from exc
     return ModelBundle(
@@ -207,4 +219,5 @@ def load_bundle(directory: str | Path) -> ModelBundle:
         data=dict(config.get("data", {})),
         fusion=FusionChoice.from_dict(fusion["choice"]) if fusion and "choice" in fusion else None,
         spreads=spreads,
+        spreads_hv=spreads_hv,
     )
