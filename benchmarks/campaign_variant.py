@@ -57,6 +57,9 @@ def main() -> None:
     parser.add_argument("--plan-separation", type=float)
     parser.add_argument("--vertical-pass", type=float)
     parser.add_argument("--vertical-rule")
+    parser.add_argument(
+        "--level-when-unknown", action="store_true", help="risk-mpc avoids across only there"
+    )
     parser.add_argument("--replan-shortfall", type=float)
     parser.add_argument("--threshold", type=float)
     parser.add_argument("--joint-steps", type=int)
@@ -91,6 +94,8 @@ def main() -> None:
         risk = replace(risk, vertical_pass_m=args.vertical_pass)
     if args.vertical_rule is not None:
         risk = replace(risk, vertical_rule=args.vertical_rule)
+    if args.level_when_unknown:
+        risk = replace(risk, level_when_unknown=True)
     simulation = replace(simulation, risk_mpc=risk)
     if args.threshold is not None:
         alert = replace(

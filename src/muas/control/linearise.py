@@ -79,6 +79,10 @@ class VoSideMemory:
         self._against = 0
         self._idle = 0
         self.flips = 0  # times the side has flipped since the last reset (for measurements)
+        self.level = False
+        """Lean to horizontal sides only (set per step by a caller that does not know the
+        intruder's altitude well enough to pass above or below it): the lean's horizontal
+        part, moved into the plane ⟂ the line of sight."""
 
     @property
     def side(self) -> FloatArray | None:
@@ -108,6 +112,12 @@ class VoSideMemory:
         """
         s = self.settings
         today, lateral = lean_directions(relative_position, relative_velocity)
+        if self.level:
+            lateral = lateral * np.array([1.0, 1.0, 0.0])
+            level, length = project_side(lateral, relative_position)
+            # Along the line of sight or without a horizontal lean: the horizontal right.
+            today = np.where((length > 1e-3)[:, None], level, right_of(relative_position))
+            lateral = level * length[:, None]
         approaching = np.sum(relative_velocity * relative_position, axis=-1) > 0
         if not approaching.any():
             self._idle += 1

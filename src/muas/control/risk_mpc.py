@@ -145,6 +145,11 @@ class RiskMpcSettings:
     """The lowest altitude a plan below the intruder may reach (z of the frame: height
     above ground in the encounter-model suites; 15.24 m = 50 ft, the models' lower
     scope), m; a plan below that goes lower is not taken. None: no floor."""
+    level_when_unknown: bool = False
+    """Where the intruder's altitude is not known well enough for a pass above or below
+    (``vertical_pass_m``'s test), avoid it across only: the side plan's separation rows
+    are horizontal and the tactical VO leans to a horizontal side (neither trades the
+    separation across for a climb or descent away from an altitude it does not know)."""
     tactical_vo: bool = True
     """The tactical layer is VO-MPC (True) or plain MPC (False)."""
     vo_side: VoSideSettings = field(default_factory=VoSideSettings)
@@ -366,6 +371,8 @@ class RiskMpcController:
         self._plan_age_s = 0.0
         self._last_forecast_age = math.inf
         self._side: FloatArray | None = None
+        self._level = False
+        """Whether the last plan avoided across only (``level_when_unknown``)."""
         self.plans = 0
         """Strategic plans made since the last reset (one per forecast planned; the
         alternatives of ``replan_shortfall_m`` not counted)."""
@@ -444,6 +451,9 @@ class RiskMpcController:
             need_vertical = None  # the side-only planner's plan, exactly (a pass above or
             # below already made keeps its rows)
 
+        level = self.risk.level_when_unknown and vertical is not None and not vertical[1]
+        self._level = level
+
         def plan(side: FloatArray, around: FloatArray) -> ControlResult:
             if need_vertical is not None and _is_vertical(side):
                 # Above or below: a vertical row where the guess or the nominal path is
@@ -470,6 +480,8 @@ class RiskMpcController:
                 # Normals: from the intruder to the guess, biased to the side by the
                 # separation needed, so that near the closest approach they point to it.
                 direction = around - intruder[1:] + side * need[:, None]
+                if level:
+                    direction[:, 2] = 0.0
                 normals = direction / np.maximum(np.linalg.norm(direction, axis=1), 1e-9)[:, None]
                 row_margin = margin
             return planner.solve(
@@ -632,6 +644,8 @@ class RiskMpcController:
             reference = _interpolate(self._plan_times, self._plan, query)
             tactical = replace(tactical, reference=reference)
         memory = self._tactical.side_memory
+        if memory is not None:
+            memory.level = self._level
         if memory is not None and self._side is not None and _is_vertical(self._side):
             # A plan above or below: the tactical VO passes on the same side (its own lean,
             # from the line of sight a few metres off level, took the other one and climbed
