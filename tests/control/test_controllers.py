@@ -364,6 +364,24 @@ def test_vo_side_memory_is_forgotten_once_the_conflict_is_over() -> None:
     assert memory.side is None
 
 
+def test_a_level_memory_leans_to_a_horizontal_side_perpendicular_to_the_line_of_sight() -> None:
+    """An intruder 600 m ahead and 20 m above closing with a vertical lean (the UAV climbing
+    towards an altitude it may not know): the paper's lean is mostly vertical; a level
+    memory takes the horizontal part of the lean, still ⟂ the line of sight."""
+    relative_position = np.array([[600.0, 10.0, 20.0]] * 4)
+    relative_velocity = np.array([[60.0, 8.0, 12.0]] * 4)
+    free = VoSideMemory().leans(relative_position, relative_velocity)
+    memory = VoSideMemory()
+    memory.level = True
+    level = memory.leans(relative_position, relative_velocity)
+    axis = relative_position / np.linalg.norm(relative_position, axis=1, keepdims=True)
+    assert free[0, 2] > 0.8  # mostly the vertical lean
+    np.testing.assert_allclose(np.linalg.norm(level, axis=1), 1.0)
+    np.testing.assert_allclose(np.sum(level * axis, axis=1), 0.0, atol=1e-12)
+    assert np.all(np.abs(level[:, 2]) < 0.05)  # horizontal but for the line of sight's tilt
+    assert np.all(level[:, 1] > 0.99)  # the lean's own horizontal side (left, +y)
+
+
 def test_without_a_memory_the_rows_are_the_papers() -> None:
     # side_memory=None (the default) takes each step's own lean; a memory only
     # acts (and learns) where the VO rows are on.

@@ -449,3 +449,24 @@ def test_a_pass_above_keeps_the_height_it_has_gained_while_the_intruder_is_near(
     within = np.hypot(gap[:, 0], gap[:, 1]) < 2 * 160.0
     assert within.any()
     assert plan[within, 2].min() >= 350.0 - 0.5
+
+
+def test_an_altitude_not_known_is_avoided_across_only_when_asked() -> None:
+    # The intruder estimated 20 m below the UAV, its altitude known only to 23 m (ADS-B's
+    # geometric altitude): no pass above or below, and the side plan's tilted rows let it
+    # climb 20 m "away" from an altitude it does not know; level_when_unknown keeps the
+    # plan level and the whole separation across.
+    settings = RiskMpcSettings(vertical_pass_m=40.0, vertical_rule="cheapest")
+    tilted, intruder, _ = _head_on_plan(settings, intruder_altitude_m=280.0, vertical_spread_m=23.0)
+    assert tilted[:, 2].max() > 315.0
+    level, intruder, controller = _head_on_plan(
+        replace(settings, level_when_unknown=True),
+        intruder_altitude_m=280.0,
+        vertical_spread_m=23.0,
+    )
+    assert controller.vertical_passes == 0
+    np.testing.assert_allclose(level[:, 2], 300.0, atol=0.5)
+    assert np.hypot(*(level[:, :2] - intruder[:, :2]).T).min() >= 160.0
+    # The tactical VO is told to lean across too.
+    assert controller._tactical.side_memory is not None
+    assert controller._tactical.side_memory.level
