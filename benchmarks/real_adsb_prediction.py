@@ -64,6 +64,18 @@ class Blend:
         return Forecast(mean=mean, rmse=base.rmse)
 
 
+class Ensemble:
+    """The mean forecast of several trained networks (exploratory, in this script only)."""
+
+    def __init__(self, members: list[Predictor]) -> None:
+        self.members = members
+
+    def forecast(self, history: np.ndarray) -> Forecast:
+        forecasts = [m.forecast(history) for m in self.members]
+        mean = np.mean([f.mean for f in forecasts], axis=0)
+        return Forecast(mean=mean, rmse=forecasts[0].rmse)
+
+
 def evaluate(
     name: str, predictor: Predictor, val: Windows, test: Windows, group: np.ndarray
 ) -> list[dict[str, object]]:
@@ -154,6 +166,7 @@ def main() -> None:
     baselines: list[Predictor] = [ConstantVelocity(), ConstantTurnRate(), BlendedTurn()]
     for predictor in baselines:
         rows += evaluate(predictor.name, predictor, val, test, group)
+    trained: list[Predictor] = []
     for representation in args.representations.split(","):
         for network in filter(None, args.networks.split(",")):
             plan = TrainingPlan(
@@ -173,6 +186,7 @@ def main() -> None:
                 flush=True,
             )
             rows += evaluate(name, model, val, test, group)
+            trained.append(model)
             blend = Blend(model, val)
             print(f"{name}+ctr blend weights {np.round(blend.weight[[0, 4, 9, 19]], 2)}")
             rows += evaluate(f"{name}+ctr", blend, val, test, group)  # type: ignore[arg-type]
@@ -181,6 +195,12 @@ def main() -> None:
                 frame.to_csv(args.out, index=False)
             show = frame[frame.group.isin(["all", "group-mean"])]
             print(show.round(3).to_string(index=False), flush=True)
+    if len(trained) > 1:
+        # The networks' mean forecast, and it blended with CTR as each network is above.
+        ensemble = Ensemble(trained)
+        rows += evaluate("ensemble", ensemble, val, test, group)  # type: ignore[arg-type]
+        blend = Blend(ensemble, val)  # type: ignore[arg-type]
+        rows += evaluate("ensemble+ctr", blend, val, test, group)  # type: ignore[arg-type]
     frame = pd.DataFrame(rows)
     with pd.option_context("display.width", 200, "display.max_rows", 500):
         print(frame.round(3).to_string(index=False))
