@@ -225,6 +225,9 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
     assert _settings(simulation=flat).fingerprint() != _settings().fingerprint()
     cylinder = replace(flat, risk_mpc_vertical_volume="cylinder")
     assert _settings(simulation=cylinder).fingerprint() != _settings(simulation=flat).fingerprint()
+    assert "level_when_unknown" not in fingerprint["simulation"]["risk_mpc"]
+    across = replace(SIMULATION, risk_mpc=replace(SIMULATION.risk_mpc, level_when_unknown=True))
+    assert _settings(simulation=across).fingerprint() != _settings().fingerprint()
     per_window = replace(SIMULATION, prior_spread="per-window")
     assert _settings(simulation=per_window).fingerprint()["simulation"]["prior_spread"] == (
         "per-window"
