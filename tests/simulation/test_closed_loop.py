@@ -382,3 +382,21 @@ def test_blend_alerts_earlier_than_ctr_on_a_weaving_intruder() -> None:
         closest[name] = run.metrics["min_distance_3d_m"]
     assert lead["blend"] >= lead["ctr"] + 4.0  # measured 13.4 s against 7.4 s
     assert closest["blend"] >= closest["ctr"] + 30.0  # 117 m against 33 m
+
+
+def test_risk_mpc_looks_further_ahead_where_the_sensor_has_its_own_error() -> None:
+    """With ``risk_mpc_surveillance_joint_steps`` the k of risk-mpc's alert changes where the
+    monitor is told the sensor's error (ADS-B), and nowhere else."""
+    from muas.simulation.wiring import SimulationSettings, risk_tdc_settings
+
+    method = parse_method("risk-mpc")
+    settings = SimulationSettings(risk_mpc_joint_steps=6, risk_mpc_surveillance_joint_steps=10)
+    adsb = dataclasses.replace(
+        settings, monitor=dataclasses.replace(settings.monitor, intruder_sigma_m=(37.8,) * 3)
+    )
+    assert risk_tdc_settings(method, settings).joint_steps == 6
+    assert risk_tdc_settings(method, adsb).joint_steps == 10
+    assert risk_tdc_settings(parse_method("vo-mpc"), adsb).joint_steps == 10  # the monitor's
+    assert risk_tdc_settings(parse_method("vo-mpc"), adsb) == adsb.monitor.tdc
+    with pytest.raises(MuasInputError, match="joint_steps must be an integer >= 1"):
+        SimulationSettings(risk_mpc_surveillance_joint_steps=0)

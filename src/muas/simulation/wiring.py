@@ -85,6 +85,11 @@ class SimulationSettings:
     risk_mpc_joint_steps: int | None = None
     """k of ``risk-mpc``'s P_total (the cones starting 0..k−1 steps ahead, so a look-ahead
     of k − 1 + Tc steps): ``None`` keeps the monitor's (10: 19 s)."""
+    risk_mpc_surveillance_joint_steps: int | None = None
+    """k of ``risk-mpc``'s P_total where the intruder is seen by a sensor with its own
+    error model (``MonitorSettings.intruder_sigma_m`` set: ADS-B), in place of
+    ``risk_mpc_joint_steps``: a position known to tens of metres needs a wider miss, and
+    so an earlier alert, than the white noise's few metres. ``None``: the same k."""
     risk_mpc_vertical_spread_scale: float = 1.0
     """``risk-mpc``'s cones' vertical extent relative to their horizontal one
     (``TdcSettings.vertical_spread_scale``; 1: round discs)."""
@@ -94,6 +99,9 @@ class SimulationSettings:
     encounter-model traffic (``per-window``, :mod:`muas.prediction.spread`)."""
 
     def __post_init__(self) -> None:
+        for steps in (self.risk_mpc_joint_steps, self.risk_mpc_surveillance_joint_steps):
+            if steps is not None:
+                replace(self.monitor.tdc, joint_steps=steps)  # the TDC's own check, at once
         if self.risk_mpc_vertical_volume != "ellipsoid":
             # The TDC's own check, at once (not in a campaign's workers).
             replace(
@@ -105,7 +113,8 @@ class SimulationSettings:
 
 def risk_tdc_settings(method: Method, settings: SimulationSettings) -> TdcSettings:
     """The TDC settings of ``method``'s risk estimate: the monitor's, and for ``risk-mpc``
-    its own rule, joint event, conflict volume and look-ahead (``risk_mpc_*``)."""
+    its own rule, joint event, conflict volume and look-ahead (``risk_mpc_*``; the
+    look-ahead for the sensor the monitor's settings name)."""
     tdc = settings.monitor.tdc
     if method.controller != "risk-mpc":
         return tdc
@@ -118,8 +127,12 @@ def risk_tdc_settings(method: Method, settings: SimulationSettings) -> TdcSettin
             vertical_separation_m=settings.risk_mpc_vertical_separation_m,
             vertical_volume=settings.risk_mpc_vertical_volume,
         )
-    if settings.risk_mpc_joint_steps is not None:
-        tdc = replace(tdc, joint_steps=settings.risk_mpc_joint_steps)
+    joint_steps = settings.risk_mpc_joint_steps
+    surveyed = settings.monitor.intruder_sigma_m is not None
+    if surveyed and settings.risk_mpc_surveillance_joint_steps is not None:
+        joint_steps = settings.risk_mpc_surveillance_joint_steps
+    if joint_steps is not None:
+        tdc = replace(tdc, joint_steps=joint_steps)
     if settings.risk_mpc_vertical_spread_scale != 1.0:
         tdc = replace(tdc, vertical_spread_scale=settings.risk_mpc_vertical_spread_scale)
     return tdc
