@@ -226,6 +226,15 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
     cylinder = replace(flat, risk_mpc_vertical_volume="cylinder")
     assert _settings(simulation=cylinder).fingerprint() != _settings(simulation=flat).fingerprint()
     assert "level_when_unknown" not in fingerprint["simulation"]["risk_mpc"]
+    # ADS-B's longer look-ahead for NMAC alerting changes nothing with the white sensor.
+    from muas.simulation.sensors import AdsbSensor
+    from muas.simulation.wiring import nmac_alerting
+
+    nmac = nmac_alerting(SIMULATION)
+    white = _settings(simulation=nmac).fingerprint()["simulation"]
+    assert "risk_mpc_surveillance_joint_steps" not in white
+    adsb = _settings(simulation=nmac, sensor=AdsbSensor()).fingerprint()["simulation"]
+    assert adsb["risk_mpc_surveillance_joint_steps"] == 10
     across = replace(SIMULATION, risk_mpc=replace(SIMULATION.risk_mpc, level_when_unknown=True))
     assert _settings(simulation=across).fingerprint() != _settings().fingerprint()
     per_window = replace(SIMULATION, prior_spread="per-window")

@@ -400,3 +400,11 @@ def test_risk_mpc_looks_further_ahead_where_the_sensor_has_its_own_error() -> No
     assert risk_tdc_settings(parse_method("vo-mpc"), adsb) == adsb.monitor.tdc
     with pytest.raises(MuasInputError, match="joint_steps must be an integer >= 1"):
         SimulationSettings(risk_mpc_surveillance_joint_steps=0)
+    # NMAC alerting: 19 s ahead with ADS-B (the run's settings for that sensor), 15 s else.
+    from muas.simulation.run import _robust_settings
+    from muas.simulation.sensors import AdsbSensor, WhiteSensor
+    from muas.simulation.wiring import nmac_alerting
+
+    nmac = nmac_alerting()
+    assert risk_tdc_settings(method, _robust_settings(nmac, AdsbSensor(), None)).joint_steps == 10
+    assert risk_tdc_settings(method, _robust_settings(nmac, WhiteSensor(), None)).joint_steps == 6

@@ -163,8 +163,10 @@ class CampaignSettings:
             data["simulation"].pop("risk_mpc_vertical_volume")
         if data["simulation"].get("risk_mpc_joint_steps", 0) is None:
             data["simulation"].pop("risk_mpc_joint_steps")
-        if data["simulation"].get("risk_mpc_surveillance_joint_steps", 0) is None:
-            data["simulation"].pop("risk_mpc_surveillance_joint_steps")
+        surveillance_k = data["simulation"].get("risk_mpc_surveillance_joint_steps", 0)
+        if surveillance_k is None or isinstance(self.sensor, WhiteSensor):
+            # Added later; with the white sensor it changes nothing.
+            data["simulation"].pop("risk_mpc_surveillance_joint_steps", None)
         if data["simulation"].get("risk_mpc_vertical_spread_scale") == 1.0:
             data["simulation"].pop("risk_mpc_vertical_spread_scale")
         tdc = monitor.get("tdc", {})

@@ -195,12 +195,23 @@ benchmarks/results/2026-12-21-session14.md): nuisance alerts 5.2 → 4.6 %, the
 encounter-model NMACs the same one; at 0.2 nuisance 4.3 % but one NMAC more."""
 
 
+NMAC_SURVEILLANCE_JOINT_STEPS = 10
+"""k of ``nmac_alerting()``'s P_total with ADS-B (19 s ahead, against 15 s with the white
+noise's k = 6): encounter-model 1 000, ADS-B, σ = 2 m (session 16,
+benchmarks/results/2026-12-21-session16.md): NMAC 7 → 4 (RR 0.068 → 0.039; sign test 5 /
+2, p = 0.45), LoWC in 29 encounters fewer and 3 more, median lead 14.3 → 17.8 s, alerts
+55.5 → 70.9 %; on the nuisance 1 000 with ADS-B alerts 24.9 → 39.3 % (mean largest
+deviation 28.3 → 48.9 m). The white sensor's runs are unchanged (its nuisance goal, ≤ 5 %,
+is measured with it)."""
+
+
 def nmac_alerting(settings: SimulationSettings | None = None) -> SimulationSettings:
     """``settings`` with ``risk-mpc``'s alert asking about the NMAC volume itself.
 
     The probability that the aircraft come within the NMAC volume (an ellipsoid 152.4 m
     across and ±30.48 m high, inside the 500 ft × ±100 ft cylinder) in the next 15 s
-    (k = 6), with each forecast's own horizontal and vertical spreads
+    (k = 6; 19 s, k = ``NMAC_SURVEILLANCE_JOINT_STEPS``, with ADS-B, whose position error
+    needs a wider miss), with each forecast's own horizontal and vertical spreads
     (``per-window-hv``), instead of the paper's 40 m sphere over 19 s with the averaged
     prior RMSE(t), and an on-threshold of ``NMAC_ALERT_THRESHOLD`` (0.15; 0.1 before session
     14). Measured against the default on the same encounters in
@@ -217,6 +228,7 @@ def nmac_alerting(settings: SimulationSettings | None = None) -> SimulationSetti
         risk_mpc_separation_m=NMAC_HORIZONTAL_M,
         risk_mpc_vertical_separation_m=NMAC_VERTICAL_M,
         risk_mpc_joint_steps=6,
+        risk_mpc_surveillance_joint_steps=NMAC_SURVEILLANCE_JOINT_STEPS,
         risk_mpc_alert=alert,
     )
 
