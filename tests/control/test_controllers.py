@@ -380,6 +380,16 @@ def test_a_level_memory_leans_to_a_horizontal_side_perpendicular_to_the_line_of_
     np.testing.assert_allclose(np.sum(level * axis, axis=1), 0.0, atol=1e-12)
     assert np.all(np.abs(level[:, 2]) < 0.05)  # horizontal but for the line of sight's tilt
     assert np.all(level[:, 1] > 0.99)  # the lean's own horizontal side (left, +y)
+    # A side remembered while the altitude was known is levelled once it is not.
+    remembered = VoSideMemory()
+    remembered.leans(relative_position, relative_velocity)
+    assert remembered.side is not None
+    assert remembered.side[2] > 0.8
+    remembered.level = True
+    again = remembered.leans(relative_position, relative_velocity)
+    assert np.all(np.abs(again[:, 2]) < 0.05)
+    assert remembered.side is not None
+    assert abs(remembered.side[2]) < 0.05
 
 
 def test_without_a_memory_the_rows_are_the_papers() -> None:

@@ -195,11 +195,34 @@ def test_pairs_proved_apart_have_exactly_zero_risk(rule: str, joint_kind: str) -
     assert np.all(estimate.p_step[apart] == 0.0)
     assert 0.3 * n < apart.sum() < n  # most far pairs proved apart, never all
     assert np.all(~apart[estimate.p_total > 0])
-    # The bound is the kernel's own (its level-pair mask, all pairs of levels).
-    from muas.risk.tdc import _candidates
-
-    possible, _ = _candidates(*estimator._cones(path_a, rmse, path_b, rmse), estimator.settings)
+    # The bound is the kernel's own: no level pair (segment) within reach, by brute force.
+    possible, _ = _brute_candidates(
+        *estimator._cones(path_a, rmse, path_b, rmse), estimator.settings
+    )
     np.testing.assert_array_equal(apart, ~possible.reshape(n, -1).any(axis=1))
+
+
+def _brute_candidates(a, b, settings: TdcSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The level pairs worth measuring and the certain pairs, written out plainly
+    (``_candidates``' definition): any-pair, centre distance less both reaches; time-aligned,
+    the segment of relative motion's distance less the larger reach of its ends."""
+    from muas.risk.tdc import level_centres, reach, segment_distance_sq
+
+    ca, cb = level_centres(a), level_centres(b)
+    ra, rb = reach(a, settings), reach(b, settings)
+    limit, outer = settings.separation_m, settings.reach_limit_m
+    n = ra.shape[-1]
+    if settings.rule == "any-pair":
+        gap = np.sqrt(((ca[:, :, None] - cb[:, None, :]) ** 2).sum(-1))
+        both = ra[:, :, None] + rb[:, None, :]
+        return gap - both < outer, (gap + both < limit).any(axis=(1, 2))
+    relative = np.concatenate([(a.vertex - b.vertex)[:, None], ca - cb], axis=1)
+    gap = np.sqrt(segment_distance_sq(relative[:, :-1], relative[:, 1:]))
+    level = ra + rb
+    segment = np.maximum(level, np.concatenate([np.zeros_like(level[:, :1]), level[:, :-1]], 1))
+    possible = np.zeros((len(gap), n, n), dtype=bool)
+    possible[:, np.arange(n), np.arange(n)] = gap - segment < outer
+    return possible, (gap + segment < limit).any(axis=1)
 
 
 NMAC = {"separation_m": 152.4, "vertical_separation_m": 30.48}
@@ -407,15 +430,21 @@ def test_cones_are_built_as_the_forecast_says(spread: str) -> None:
     np.testing.assert_allclose(cones.basis[:2, 0, 2], 0, atol=1e-12)  # level axes: e1 level
 
 
+@pytest.mark.parametrize("round_discs", [True, False])
 @pytest.mark.parametrize("vertical", [None, 30.48])
-def test_the_estimator_s_cones_are_build_cones_then_stretched(vertical: float | None) -> None:
+def test_the_estimator_s_cones_are_build_cones_then_stretched(
+    vertical: float | None, round_discs: bool
+) -> None:
     """The estimator's fused cone builder is :func:`build_cones` per start and
-    :func:`stretch_vertical`, to the last bit."""
-    from muas.risk.tdc import stretch_vertical
+    :func:`stretch_vertical` (a numpy map), to the last bit; its candidate level pairs
+    and certain pairs are their definition's (written out in the test)."""
+    from muas.risk.tdc import _candidates, stretch_vertical
 
     settings = TdcSettings(joint_steps=4, separation_m=152.4, vertical_separation_m=vertical)
     paths = np.stack([OWN, CASES["head-on"]])
-    rmse = np.stack([np.stack([RMSE, RMSE / 3], -1), np.stack([RMSE * 2, RMSE], -1)])
+    rmse = np.stack([RMSE, RMSE * 2])
+    if not round_discs:
+        rmse = np.stack([np.stack([RMSE, RMSE / 3], -1), np.stack([RMSE * 2, RMSE], -1)])
     own, intruder = TdcEstimator(settings)._cones(paths, rmse, paths[::-1], rmse[::-1])
     starts = np.broadcast_to(np.arange(4), (2, 4))
     for fused, (path_, rmse_) in ((own, (paths, rmse)), (intruder, (paths[::-1], rmse[::-1]))):
@@ -427,7 +456,22 @@ def test_the_estimator_s_cones_are_build_cones_then_stretched(vertical: float | 
         )
         if vertical is not None:
             direct = stretch_vertical(direct, 152.4 / vertical)
-        for name in ("vertex", "axis", "length", "radius", "radius_2", "basis"):
+        assert (fused.radius_2 is None) == (direct.radius_2 is None) == round_discs
+        for name in ("vertex", "axis", "length", "radius", "second_radius", "basis"):
             np.testing.assert_array_equal(
                 getattr(fused, name), getattr(direct, name).reshape(getattr(fused, name).shape)
             )
+    for rule in ("any-pair", "time-aligned"):
+        ruled = replace(settings, rule=rule)  # type: ignore[arg-type]
+        got, expected = _candidates(own, intruder, ruled), _brute_candidates(own, intruder, ruled)
+        np.testing.assert_array_equal(got[0], expected[0])
+        np.testing.assert_array_equal(got[1], expected[1])
+        assert got[0].any()  # the head-on pair does come near
+
+
+def test_an_rmse_shared_by_the_batch_broadcasts() -> None:
+    settings = TdcSettings(levels=4, cone_steps=3)
+    paths = np.stack([OWN, CASES["crossing"]])
+    shared = build_cones(paths, RMSE[None], 0, settings)
+    each = build_cones(paths, np.stack([RMSE, RMSE]), 0, settings)
+    np.testing.assert_array_equal(shared.radius, each.radius)

@@ -78,7 +78,7 @@ _SPREAD_OPTION = click.option(
     help="Spread of an in-loop physical predictor: averaged (the prior RMSE(t) of "
     "generated GA maneuvers), per-window (each forecast's own, fitted on "
     "encounter-model traffic) or per-window-hv (its own horizontal and vertical "
-    "spreads; physical predictors only).",
+    "spreads); a learned predictor's come from its --model-dir.",
 )
 """``--spread``, shared by ``simulate`` and ``campaign``."""
 
@@ -89,7 +89,8 @@ _RISK_VOLUME_OPTION = click.option(
     show_default=True,
     help="What risk-mpc's alert asks about: sphere (within D_s = 40 m over 19 s, with the "
     "--spread given) or nmac (within the NMAC volume, 500 ft across and ±100 ft high, over "
-    "15 s, with each forecast's own horizontal and vertical spreads: --spread "
+    "15 s (19 s with --sensor adsb), with each forecast's own horizontal and vertical "
+    "spreads: --spread "
     "per-window-hv; docs/evaluation.md). The paper's methods keep the paper's risk.",
 )
 """``--risk-volume``, shared by ``simulate`` and ``campaign``."""

@@ -113,6 +113,12 @@ class VoSideMemory:
         s = self.settings
         today, lateral = lean_directions(relative_position, relative_velocity)
         if self.level:
+            if self._side is not None:
+                # A side remembered from before the altitude became unknown: level it too
+                # (one straight up or down is chosen again, from the level lean).
+                across = float(np.hypot(self._side[0], self._side[1]))
+                level_side = self._side * np.array([1.0, 1.0, 0.0]) / max(across, 1e-12)
+                self._side = level_side if across > 1e-6 else None
             lateral = lateral * np.array([1.0, 1.0, 0.0])
             level, length = project_side(lateral, relative_position)
             # Along the line of sight or without a horizontal lean: the horizontal right.

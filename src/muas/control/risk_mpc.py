@@ -149,7 +149,9 @@ class RiskMpcSettings:
     """Where the intruder's altitude is not known well enough for a pass above or below
     (``vertical_pass_m``'s test), avoid it across only: the side plan's separation rows
     are horizontal and the tactical VO leans to a horizontal side (neither trades the
-    separation across for a climb or descent away from an altitude it does not know)."""
+    separation across for a climb or descent away from an altitude it does not know).
+    Needs ``vertical_pass_m`` (whose test says whether the altitude is known); without it
+    nothing changes."""
     tactical_vo: bool = True
     """The tactical layer is VO-MPC (True) or plain MPC (False)."""
     vo_side: VoSideSettings = field(default_factory=VoSideSettings)
@@ -645,7 +647,9 @@ class RiskMpcController:
             tactical = replace(tactical, reference=reference)
         memory = self._tactical.side_memory
         if memory is not None:
-            memory.level = self._level
+            # Not over a pass above or below already made (held to its vertical side below).
+            vertical_side = self._side is not None and _is_vertical(self._side)
+            memory.level = self._level and not vertical_side
         if memory is not None and self._side is not None and _is_vertical(self._side):
             # A plan above or below: the tactical VO passes on the same side (its own lean,
             # from the line of sight a few metres off level, took the other one and climbed

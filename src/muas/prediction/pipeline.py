@@ -178,8 +178,8 @@ def fit_spreads(
     spreads: dict[str, SpreadModel] = {}
     spreads_hv: dict[str, tuple[SpreadModel, SpreadModel]] = {}
     for name, predictor in predictors.items():
-        predicted = predictor.forecast(val.history).mean
         try:
+            predicted = predictor.forecast(val.history).mean
             spreads[name] = fit_spread(val.history, val.future, predicted)
             spreads_hv[name] = (
                 fit_spread(val.history, val.future, predicted, axes="horizontal"),

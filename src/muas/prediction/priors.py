@@ -27,9 +27,10 @@ from muas.prediction.spread import SpreadAxes, SpreadModel, WithSpread
 SpreadKind = Literal["averaged", "per-window", "per-window-hv"]
 """How a predictor's forecast spread is made: one RMSE(t) averaged over validation
 windows, each window's own (:mod:`muas.prediction.spread`), or each window's own
-horizontal and vertical spreads apart (``per-window-hv``, the physical predictors'
-priors only: aircraft errors are mostly horizontal, vertical 12 m against 45 m per
-axis at 10 s for ``blend`` on encounter-model traffic)."""
+horizontal and vertical spreads apart (``per-window-hv``: the physical predictors'
+priors, and a model directory's since session 16; aircraft errors are mostly
+horizontal, vertical 12 m against 45 m per axis at 10 s for ``blend`` on
+encounter-model traffic)."""
 SPREAD_KINDS: tuple[str, ...] = get_args(SpreadKind)
 
 PRIOR_RMSE_M: dict[str, tuple[float, ...]] = {

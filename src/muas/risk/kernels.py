@@ -86,8 +86,9 @@ def _fill_discs(
 
     Each disc's first try runs for every trial in one loop (vectorised: the 32-bit halves
     become doubles through their bits, exactly as a conversion would); the trials whose
-    point fell outside the disc (21 %) retry one by one. ``accepted`` (BLOCK,) and
-    ``retry`` (BLOCK,) are work space.
+    point fell outside the disc (21 %) retry in branch-free passes over those still
+    outside, each trial's tries in its own order. ``accepted`` (BLOCK,) and ``retry``
+    (BLOCK,) are work space.
     """
     for c in range(need.shape[0]):
         for side in range(2):

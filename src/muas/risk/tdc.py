@@ -260,7 +260,8 @@ def build_cones(
         settings: Tc, N, the radius scale and the vertical spread scale.
 
     Returns:
-        Cones with vertex ``path[start]`` and axis toward ``path[start + Tc]``.
+        Cones with vertex ``path[start]`` and axis toward ``path[start + Tc]``, in
+        float64 (:func:`muas.risk.kernels.cone_arrays`).
     """
     steps = path.shape[-2]
     batch = path.shape[:-2]
@@ -274,9 +275,12 @@ def build_cones(
     anisotropic = rmse.ndim == path.ndim
     flat_path = np.ascontiguousarray(path, dtype=np.float64).reshape(-1, steps, 3)
     count = flat_path.shape[0]
+    # An RMSE shared by the batch broadcasts to it (as the numpy indexing before did).
+    spread_shape = rmse.shape[path.ndim - 1 :]
+    rmse = np.broadcast_to(rmse, (*batch, steps, *spread_shape))
     vertex, axis, length, radius, second, basis = cone_arrays(
         flat_path,
-        _spread_pairs(rmse.reshape(count, steps, *rmse.shape[path.ndim - 1 :])),
+        _spread_pairs(rmse.reshape(count, steps, *spread_shape)),
         np.arange(count, dtype=np.int64),
         np.ascontiguousarray(start.reshape(count)),
         settings.cone_steps,

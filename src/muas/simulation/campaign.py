@@ -164,7 +164,8 @@ class CampaignSettings:
         if data["simulation"].get("risk_mpc_joint_steps", 0) is None:
             data["simulation"].pop("risk_mpc_joint_steps")
         surveillance_k = data["simulation"].get("risk_mpc_surveillance_joint_steps", 0)
-        if surveillance_k is None or isinstance(self.sensor, WhiteSensor):
+        white = isinstance(self.sensor, WhiteSensor) and monitor.get("intruder_sigma_m") is None
+        if surveillance_k is None or white:
             # Added later; with the white sensor it changes nothing.
             data["simulation"].pop("risk_mpc_surveillance_joint_steps", None)
         if data["simulation"].get("risk_mpc_vertical_spread_scale") == 1.0:

@@ -110,7 +110,8 @@ def in_loop_predictor(
     method: Method, model_dir: str | Path | None, spread: SpreadKind = "averaged"
 ) -> Predictor:
     """The resolved method's predictor, built (physical, with the ``spread`` prior) or
-    loaded once per process (learned, with its directory's averaged or per-window spread)."""
+    loaded once per process (learned, with its directory's averaged, per-window or
+    per-window-hv spread)."""
     name = method.predictor or resolve_method(method, model_dir).predictor
     assert name is not None  # resolve_method always names one
     if is_learned(name):
