@@ -103,17 +103,25 @@ def test_save_and_load_give_identical_forecasts(
         np.testing.assert_allclose(after.vertical_rmse, before.vertical_rmse, rtol=1e-9)
 
 
+def _older_copy(saved: Path, copy: Path, *keys: str) -> Path:
+    """A copy of the model directory ``saved`` whose config lacks ``keys`` (as one written
+    before they existed)."""
+    copy.mkdir()
+    for item in saved.iterdir():
+        (copy / item.name).write_bytes(item.read_bytes())
+    config = json.loads((copy / "config.json").read_text())
+    for key in keys:
+        del config[key]
+    (copy / "config.json").write_text(json.dumps(config))
+    return copy
+
+
 def test_a_model_directory_from_before_the_hv_spreads_refuses_them_only(
     saved_bundle: Path, tmp_path: Path
 ) -> None:
-    copy = tmp_path / "older"
-    copy.mkdir()
-    for item in saved_bundle.iterdir():
-        (copy / item.name).write_bytes(item.read_bytes())
-    config = json.loads((copy / "config.json").read_text())
-    del config["spread_horizontal"], config["spread_vertical"]
-    (copy / "config.json").write_text(json.dumps(config))
-    loaded = load_bundle(copy)
+    loaded = load_bundle(
+        _older_copy(saved_bundle, tmp_path / "older", "spread_horizontal", "spread_vertical")
+    )
     assert loaded.spreads_hv == {}
     assert sorted(loaded.spreads) == sorted(loaded.predictors)
     assert loaded.predictor("lstm", "per-window").forecast(np.ones((10, 3))).vertical_rmse is None
@@ -124,13 +132,7 @@ def test_a_model_directory_from_before_the_hv_spreads_refuses_them_only(
 def test_a_model_directory_without_spreads_loads_averaged_only(
     saved_bundle: Path, tmp_path: Path
 ) -> None:
-    copy = tmp_path / "old"
-    copy.mkdir()
-    for item in saved_bundle.iterdir():
-        (copy / item.name).write_bytes(item.read_bytes())
-    config = json.loads((copy / "config.json").read_text())
-    del config["spread"]
-    (copy / "config.json").write_text(json.dumps(config))
+    copy = _older_copy(saved_bundle, tmp_path / "old", "spread")
     loaded = load_bundle(copy)
     assert loaded.spreads == {}
     assert loaded.predictor("ctr") is loaded.predictors["ctr"]
