@@ -103,6 +103,17 @@ def test_save_and_load_give_identical_forecasts(
         np.testing.assert_allclose(after.vertical_rmse, before.vertical_rmse, rtol=1e-9)
 
 
+def _muas(*args: str) -> subprocess.CompletedProcess[str]:
+    """``muas ARGS`` in a fresh interpreter, as a user runs it."""
+    return subprocess.run(
+        [sys.executable, "-m", "muas.cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
 def _older_copy(saved: Path, copy: Path, *keys: str) -> Path:
     """A copy of the model directory ``saved`` whose config lacks ``keys`` (as one written
     before they existed)."""
@@ -141,13 +152,7 @@ def test_a_model_directory_without_spreads_loads_averaged_only(
     # A campaign that would fail every run on it says so once, before any work.
     out = tmp_path / "campaign"
     args = ["--model-dir", str(copy), "--methods", "vo-mpc:lstm", "--spread", "per-window"]
-    result = subprocess.run(
-        [sys.executable, "-m", "muas.cli.main", "campaign", *args, "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    result = _muas("campaign", *args, "--out", str(out))
     assert result.returncode == 2
     assert "'lstm' model has no per-window spread" in result.stderr
     assert not out.exists()
@@ -261,13 +266,7 @@ def test_a_learned_predictor_flies_nmac_alerting_with_its_own_hv_spreads(
     alert (its horizontal and vertical spreads apart), as a physical predictor's prior does."""
     out = tmp_path / "sim"
     args = ["--model-dir", str(saved_bundle), "--method", "risk-mpc:lstm", "--risk-volume", "nmac"]
-    result = subprocess.run(
-        [sys.executable, "-m", "muas.cli.main", "simulate", *args, "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    result = _muas("simulate", *args, "--out", str(out))
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert (metrics["predictor"], metrics["risk_volume"], metrics["spread"]) == (
