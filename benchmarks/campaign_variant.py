@@ -61,6 +61,7 @@ def main() -> None:
         "--level-when-unknown", action="store_true", help="risk-mpc avoids across only there"
     )
     parser.add_argument("--replan-shortfall", type=float)
+    parser.add_argument("--forecast-memory", type=float, help="risk-mpc forecast memory, s")
     parser.add_argument("--threshold", type=float)
     parser.add_argument("--joint-steps", type=int)
     parser.add_argument("--volume", choices=("ellipsoid", "cylinder"))
@@ -96,6 +97,8 @@ def main() -> None:
         risk = replace(risk, vertical_rule=args.vertical_rule)
     if args.level_when_unknown:
         risk = replace(risk, level_when_unknown=True)
+    if args.forecast_memory is not None:
+        risk = replace(risk, forecast_memory_s=args.forecast_memory)
     simulation = replace(simulation, risk_mpc=risk)
     if args.threshold is not None:
         alert = replace(

@@ -470,3 +470,53 @@ def test_an_altitude_not_known_is_avoided_across_only_when_asked() -> None:
     # The tactical VO is told to lean across too.
     assert controller._tactical.side_memory is not None
     assert controller._tactical.side_memory.level
+
+
+def test_a_forecast_that_swings_away_releases_the_plan_only_after_the_memory() -> None:
+    # A weaving intruder's forecast, made inside a turn, says for a few seconds that it
+    # goes away. With ``forecast_memory_s`` the plan keeps its separation from the earlier
+    # forecast (started where the intruder is now) until that forecast is older than the
+    # memory; without it the plan returns to the path at once.
+    model = DEFAULT
+    state = np.array([0.0, 0.0, 300.0, 20.0, 0.0, 0.0])
+    reference = _reference(state[:3], state[3:], model.dt_s, model.horizon)
+    offsets = np.arange(21) * 1.0
+    start = np.array([400.0, -1000.0, 300.0])
+    crossing = start + offsets[:, None] * np.array([0.0, 50.0, 0.0])  # meets the UAV at 20 s
+    away = start + offsets[:, None] * np.array([50.0, 0.0, 0.0])  # 1 000 m south of the path
+    near = start + np.zeros((model.horizon + 1, 3))
+
+    def problem(positions: np.ndarray, age_s: float) -> ControlProblem:
+        forecast = IntruderForecast(
+            age_s, 1.0, positions, np.ones(21), _reference(state[:3], state[3:], 1.0, 20)
+        )
+        return ControlProblem(state, reference, near, np.eye(3) * 0.01, True, forecast=forecast)
+
+    def clearance(controller: RiskMpcController) -> float:
+        # The plan's distance from the crossing forecast started where the intruder is now
+        # (a straight line: the same positions however old the forecast is).
+        assert controller._plan is not None
+        return float(np.min(np.linalg.norm(controller._plan[:, :3] - crossing, axis=1)))
+
+    plans: dict[float, float] = {}
+    for memory in (0.0, 3.0):
+        controller = RiskMpcController(
+            model, "osqp", risk=RiskMpcSettings(forecast_memory_s=memory)
+        )
+        for tenth in range(10):
+            controller.solve(problem(crossing, tenth / 10))
+        assert clearance(controller) >= 155.0
+        controller.solve(problem(away, 0.0))  # made 1 s after the crossing one
+        plans[memory] = clearance(controller)
+        if memory:
+            assert controller.remembered_rows > 0
+            # Four more seconds of forecasts that go away: the crossing one has expired.
+            for _ in range(4):
+                for tenth in range(1, 10):
+                    controller.solve(problem(away, tenth / 10))
+                controller.solve(problem(away, 0.0))
+            assert clearance(controller) < 100.0
+    assert plans[0.0] < 100.0  # back to the path at once
+    assert plans[3.0] >= 150.0  # still clear of the earlier forecast
+    with pytest.raises(MuasInputError, match="forecast_memory_s must be >= 0 s, got -1"):
+        RiskMpcSettings(forecast_memory_s=-1.0)

@@ -152,6 +152,14 @@ class RiskMpcSettings:
     separation across for a climb or descent away from an altitude it does not know).
     Needs ``vertical_pass_m`` (whose test says whether the altitude is known); without it
     nothing changes."""
+    forecast_memory_s: float = 0.0
+    """A forecast that swings away does not release the plan at once: each plan keeps its
+    separation, step by step, from whichever of the forecasts made in the last this many
+    seconds (each started at the tracker's current estimate, as the latest is) comes
+    nearest the plan's guess, s. A weaving intruder's forecast, made inside one of its
+    turns, extrapolates that turn away from the UAV's path for a few seconds; plans made
+    from it alone returned to the path and met the intruder when it turned back (default
+    suite σ = 1 m, 391 and 743). 0: the latest forecast only (the behaviour before)."""
     tactical_vo: bool = True
     """The tactical layer is VO-MPC (True) or plain MPC (False)."""
     vo_side: VoSideSettings = field(default_factory=VoSideSettings)
@@ -198,6 +206,10 @@ class RiskMpcSettings:
         if not self.vertical_shortfall_m >= 0:
             raise MuasInputError(
                 f"risk-mpc vertical_shortfall_m must be >= 0, got {self.vertical_shortfall_m}"
+            )
+        if not (self.forecast_memory_s >= 0 and math.isfinite(self.forecast_memory_s)):
+            raise MuasInputError(
+                f"risk-mpc forecast_memory_s must be >= 0 s, got {self.forecast_memory_s}"
             )
 
 
@@ -386,6 +398,13 @@ class RiskMpcController:
         """Plans followed that were made from the nominal path (``replan_shortfall_m``)."""
         self.vertical_passes = 0
         """Times the plan's side became above or below the intruder (``vertical_rule``)."""
+        self._clock_s = 0.0
+        """Time since the last reset, s (one control step per solve)."""
+        self._memory: list[tuple[float, IntruderForecast]] = []
+        """Recent forecasts and when they were made (``_clock_s``), for ``forecast_memory_s``."""
+        self.remembered_rows = 0
+        """Plan steps whose separation was kept from an earlier forecast than the latest
+        (``forecast_memory_s``)."""
 
     def prepare(self, step_s: float, horizon: int) -> None:
         """Build the strategic planner for forecasts of ``horizon`` steps of ``step_s``
@@ -408,16 +427,19 @@ class RiskMpcController:
             self._planners[key] = planner
         return self._planners[key]
 
-    def _replan(self, problem: ControlProblem, forecast: IntruderForecast) -> None:
-        assert problem.intruder_positions is not None
+    def _aligned(
+        self, forecast: IntruderForecast, age_s: float, estimate: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """A forecast made ``age_s`` ago, at the plan's steps from now: the intruder's
+        positions (H+1, 3), m, started at the tracker's ``estimate`` (3,), and the
+        separation margin (H,) its spread asks for at steps 1..H, m."""
         h = len(forecast.positions) - 1
-        step = forecast.step_s
-        offsets: FloatArray = np.arange(h + 1, dtype=np.float64) * step
+        offsets: FloatArray = np.arange(h + 1, dtype=np.float64) * forecast.step_s
         # The forecast's samples are at ``offsets`` after it was made; now is ``age_s`` later.
-        query = forecast.age_s + offsets
+        query = age_s + offsets
         intruder = _interpolate(offsets, forecast.positions, query)
         # Start at the tracker's current estimate (the forecast is up to 1 s old).
-        intruder = intruder + (problem.intruder_positions[0] - intruder[0])
+        intruder = intruder + (estimate - intruder[0])
         spread = np.interp(query, offsets, forecast.spread_m)
         extra = max(self.risk.plan_separation_m - self.settings.d_min_m, 0.0)
         bias = forecast.position_sigma_m
@@ -435,19 +457,33 @@ class RiskMpcController:
             margin = extra + np.clip(
                 self._z * spread[1:], self.risk.min_margin_m, self.risk.max_margin_m
             )
+        return intruder, margin
+
+    def _replan(self, problem: ControlProblem, forecast: IntruderForecast) -> None:
+        assert problem.intruder_positions is not None
+        h = len(forecast.positions) - 1
+        step = forecast.step_s
+        offsets: FloatArray = np.arange(h + 1, dtype=np.float64) * step
+        query = forecast.age_s + offsets
+        estimate = problem.intruder_positions[0]
+        intruder, margin = self._aligned(forecast, forecast.age_s, estimate)
         reference = forecast.reference
         planner = self._planner(step, h)
         if self._plan is None or self._plan_times is None:
             guess = reference[1:, :3]
         else:
             guess = _interpolate(self._plan_times, self._plan, self._plan_age_s + offsets)[1:, :3]
+        vertical = self._vertical_need(forecast, query, offsets)
+        if self.risk.forecast_memory_s > 0:
+            intruder, margin = self._remembered(
+                forecast, estimate, guess, intruder, margin, vertical is not None
+            )
         first = self._side is None
         if self._side is None:
             # The side is chosen at the first plan of a conflict and kept (hysteresis):
             # changed at most once, by ``replan_shortfall_m``.
             self._side = plan_side(reference, intruder, step, self.risk)
         need = self.settings.d_min_m + margin
-        vertical = self._vertical_need(forecast, query, offsets)
         need_vertical = None if vertical is None else vertical[0]
         if vertical is not None and not vertical[1] and not _is_vertical(self._side):
             need_vertical = None  # the side-only planner's plan, exactly (a pass above or
@@ -537,6 +573,49 @@ class RiskMpcController:
         self._plan = result.plan_states
         self._plan_times = offsets
         self._plan_age_s = 0.0
+
+    def _remembered(
+        self,
+        forecast: IntruderForecast,
+        estimate: FloatArray,
+        guess: FloatArray,
+        intruder: FloatArray,
+        margin: FloatArray,
+        across: bool,
+    ) -> tuple[FloatArray, FloatArray]:
+        """The intruder (H+1, 3) and margin (H,) a plan keeps its separation from with
+        ``forecast_memory_s``: at each step 1..H, whichever of the latest forecast and the
+        remembered ones (of the same shape) comes nearest the ``guess`` (H, 3) less its
+        margin (horizontally where ``across``: the cylinder's plans; else in 3-D)."""
+        h = len(forecast.positions) - 1
+        made = self._clock_s - forecast.age_s
+        keep = self.risk.forecast_memory_s
+        self._memory = [
+            (t, f)
+            for t, f in self._memory
+            if self._clock_s - t <= keep + 1e-9
+            and len(f.positions) == h + 1
+            and f.step_s == forecast.step_s
+            and abs(t - made) > 1e-9
+        ]
+        choices = [(intruder, margin)] + [
+            self._aligned(f, self._clock_s - t, estimate) for t, f in self._memory
+        ]
+        self._memory.append((made, forecast))
+        if len(choices) == 1:
+            return intruder, margin
+        positions = np.stack([c[0] for c in choices])  # (M, H+1, 3)
+        margins = np.stack([c[1] for c in choices])  # (M, H)
+        gap = guess[None] - positions[:, 1:]
+        if across:
+            gap = gap[..., :2]
+        slack = np.linalg.norm(gap, axis=2) - margins  # (M, H)
+        worst = np.argmin(slack, axis=0)  # (H,)
+        self.remembered_rows += int(np.count_nonzero(worst))
+        steps = np.arange(h)
+        chosen = intruder.copy()
+        chosen[1:] = positions[worst, steps + 1]
+        return chosen, margins[worst, steps]
 
     def _vertical_need(
         self, forecast: IntruderForecast, query: FloatArray, offsets: FloatArray
@@ -656,5 +735,6 @@ class RiskMpcController:
             # into a pass planned below).
             memory.hold(self._side)
         self._plan_age_s += self._model.dt_s
+        self._clock_s += self._model.dt_s
         result = self._tactical.solve(tactical)
         return replace(result, solve_time_s=time.perf_counter() - started)
