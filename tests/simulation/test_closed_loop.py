@@ -267,8 +267,20 @@ def test_risk_mpc_asked_about_the_nmac_volume_sees_a_pass_abeam_not_one_above() 
     predictor = physical_predictor("blend", "per-window-hv")
     nmac = SimulationSettings(risk_mpc_separation_m=152.4, risk_mpc_vertical_separation_m=30.48)
     sphere = SimulationSettings(risk_mpc_separation_m=152.4)
-    abeam = simulate(head_on(miss_m=100.0), method, predictor, 1.0, 0, nmac).metrics
+    record = simulate(head_on(miss_m=100.0), method, predictor, 1.0, 0, nmac)
+    abeam = record.metrics
     assert np.isfinite(abeam["alert_time_s"])
+    # Each assessment's P_total is scored over the look-ahead it was computed for:
+    # risk-mpc's own k where it has one, not the monitor's 10.
+    from muas.simulation.metrics import window_minimum_m
+
+    short = dataclasses.replace(nmac, risk_mpc_joint_steps=6)
+    shorter = simulate(head_on(miss_m=100.0), method, predictor, 1.0, 0, short)
+    starts = np.asarray(shorter.metrics["assessment_t_s"])
+    relative = shorter.intruder - shorter.own[:, :3]
+    scored = np.asarray(shorter.metrics["assessment_min_separation_m"])
+    np.testing.assert_allclose(scored, window_minimum_m(shorter.t, relative, starts, 6.0))
+    assert np.any(scored > window_minimum_m(shorter.t, relative, starts, 10.0) + 1.0)
     assert abeam["min_separation_h_m"] > 152.4
     above = head_on(miss_m=100.0, vertical_m=60.0)
     quiet = simulate(above, method, predictor, 1.0, 0, nmac).metrics

@@ -151,6 +151,8 @@ class CampaignSettings:
                 data["simulation"]["risk_mpc"].pop(key, None)
         if data["simulation"]["risk_mpc"].get("level_when_unknown") is False:
             data["simulation"]["risk_mpc"].pop("level_when_unknown")  # added later, off
+        if data["simulation"]["risk_mpc"].get("forecast_memory_s") == 0.0:
+            data["simulation"]["risk_mpc"].pop("forecast_memory_s")  # added later, off
         if data["simulation"].get("prior_spread") == "averaged":
             data["simulation"].pop("prior_spread")
         if data["simulation"].get("risk_mpc_separation_m", 0) is None:

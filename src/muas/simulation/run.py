@@ -47,7 +47,7 @@ from muas.simulation.sensors import (
     WhiteSensor,
     intruder_reports,
 )
-from muas.simulation.wiring import SimulationSettings, build_monitor
+from muas.simulation.wiring import SimulationSettings, build_monitor, risk_tdc_settings
 from muas.types import FloatArray
 
 
@@ -339,7 +339,8 @@ def simulate(
         settings.collision_distance_m,
     )
     metrics["avoid_steps"] = sum(m == "avoid" for m in modes)
-    tdc = settings.monitor.tdc
+    # The windows the run's own P_total looks over (risk-mpc's k where it has its own).
+    tdc = risk_tdc_settings(method, settings)
     metrics.update(
         event_metrics(
             t,
