@@ -226,6 +226,14 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
     cylinder = replace(flat, risk_mpc_vertical_volume="cylinder")
     assert _settings(simulation=cylinder).fingerprint() != _settings(simulation=flat).fingerprint()
     assert "level_when_unknown" not in fingerprint["simulation"]["risk_mpc"]
+    # The plan's forecast memory is on (session 17): a folder flown before it (no key)
+    # resumes only with it off.
+    assert fingerprint["simulation"]["risk_mpc"]["forecast_memory_s"] == 3.0
+    latest_only = replace(SIMULATION, risk_mpc=replace(SIMULATION.risk_mpc, forecast_memory_s=0.0))
+    assert (
+        "forecast_memory_s"
+        not in _settings(simulation=latest_only).fingerprint()["simulation"]["risk_mpc"]
+    )
     # ADS-B's longer look-ahead for NMAC alerting changes nothing with the white sensor.
     from muas.simulation.sensors import AdsbSensor
     from muas.simulation.wiring import nmac_alerting

@@ -383,17 +383,30 @@ def weave(
 def test_blend_alerts_earlier_than_ctr_on_a_weaving_intruder() -> None:
     # CTR carries the turn of a weave that has already reversed: its forecast turns away
     # from the UAV and the alert comes late; the blend leans to CV's average heading.
+    from muas.simulation.wiring import SimulationSettings
+
+    # The predictor's own effect on the miss is measured without the plan's forecast
+    # memory (which holds a plan whose forecast swings away, ctr's here).
     encounter = weave()
     assert simulate(encounter, parse_method("none"), CTR, 2.0, 0).metrics["min_distance_3d_m"] < 10
-    lead, closest = {}, {}
+    settings = SimulationSettings()
+    latest_only = dataclasses.replace(
+        settings, risk_mpc=dataclasses.replace(settings.risk_mpc, forecast_memory_s=0.0)
+    )
+    lead, closest, remembering = {}, {}, {}
     for name in ("ctr", "blend"):
-        run = simulate(
-            encounter, parse_method(f"risk-mpc:{name}"), physical_predictor(name), 2.0, 0
-        )
+        method, predictor = parse_method(f"risk-mpc:{name}"), physical_predictor(name)
+        run = simulate(encounter, method, predictor, 2.0, 0, latest_only)
         lead[name] = encounter.unmitigated_cpa_s - run.metrics["alert_time_s"]
         closest[name] = run.metrics["min_distance_3d_m"]
+        remembering[name] = simulate(encounter, method, predictor, 2.0, 0).metrics
     assert lead["blend"] >= lead["ctr"] + 4.0  # measured 13.4 s against 7.4 s
     assert closest["blend"] >= closest["ctr"] + 30.0  # 117 m against 33 m
+    # With the memory (the default) the alerts are the same and both pass about 50 m off
+    # (ctr 50.5, blend 49.2 m: blend's tactical VO side flips once more than without it).
+    for name in ("ctr", "blend"):
+        assert encounter.unmitigated_cpa_s - remembering[name]["alert_time_s"] == lead[name]
+        assert remembering[name]["min_distance_3d_m"] >= 40.0
 
 
 def test_risk_mpc_looks_further_ahead_where_the_sensor_has_its_own_error() -> None:

@@ -152,14 +152,15 @@ class RiskMpcSettings:
     separation across for a climb or descent away from an altitude it does not know).
     Needs ``vertical_pass_m`` (whose test says whether the altitude is known); without it
     nothing changes."""
-    forecast_memory_s: float = 0.0
+    forecast_memory_s: float = 3.0
     """A forecast that swings away does not release the plan at once: each plan keeps its
     separation, step by step, from whichever of the forecasts made in the last this many
     seconds (each started at the tracker's current estimate, as the latest is) comes
     nearest the plan's guess, s. A weaving intruder's forecast, made inside one of its
     turns, extrapolates that turn away from the UAV's path for a few seconds; plans made
     from it alone returned to the path and met the intruder when it turned back (default
-    suite σ = 1 m, 391 and 743). 0: the latest forecast only (the behaviour before)."""
+    suite σ = 1 m, 391 and 743: both pass now). 3 s, the monitor's ``release_s``, was set
+    once, not swept. 0: the latest forecast only (the behaviour before session 17)."""
     tactical_vo: bool = True
     """The tactical layer is VO-MPC (True) or plain MPC (False)."""
     vo_side: VoSideSettings = field(default_factory=VoSideSettings)

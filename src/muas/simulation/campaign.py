@@ -152,7 +152,8 @@ class CampaignSettings:
         if data["simulation"]["risk_mpc"].get("level_when_unknown") is False:
             data["simulation"]["risk_mpc"].pop("level_when_unknown")  # added later, off
         if data["simulation"]["risk_mpc"].get("forecast_memory_s") == 0.0:
-            data["simulation"]["risk_mpc"].pop("forecast_memory_s")  # added later, off
+            # Added later (on since session 17): a folder flown before it resumes with 0.
+            data["simulation"]["risk_mpc"].pop("forecast_memory_s")
         if data["simulation"].get("prior_spread") == "averaged":
             data["simulation"].pop("prior_spread")
         if data["simulation"].get("risk_mpc_separation_m", 0) is None:
