@@ -520,3 +520,27 @@ def test_a_forecast_that_swings_away_releases_the_plan_only_after_the_memory() -
     assert plans[3.0] >= 150.0  # still clear of the earlier forecast
     with pytest.raises(MuasInputError, match="forecast_memory_s must be >= 0 s, got -1"):
         RiskMpcSettings(forecast_memory_s=-1.0)
+
+    # With the monitor's clock on the forecasts, ages count the steps the controller was
+    # not called in (the UAV back on its path): 1 s later the crossing forecast is kept
+    # clear of, 10 s later it has expired, however few solves came between.
+    def timed(positions: np.ndarray, made_s: float) -> ControlProblem:
+        forecast = IntruderForecast(
+            0.0,
+            1.0,
+            positions,
+            np.ones(21),
+            _reference(state[:3], state[3:], 1.0, 20),
+            made_s=made_s,
+        )
+        return ControlProblem(state, reference, near, np.eye(3) * 0.01, True, forecast=forecast)
+
+    for later, kept in ((1.0, True), (10.0, False)):
+        controller = RiskMpcController(model, "osqp")  # the default memory, 3 s
+        controller.solve(timed(crossing, 0.0))
+        controller.solve(timed(away, later))
+        assert (clearance(controller) >= 150.0) is kept
+    with pytest.raises(MuasInputError, match="made_s must be finite"):
+        IntruderForecast(
+            0.0, 1.0, crossing, np.ones(21), near[:21].repeat(2, 1), made_s=math.nan
+        ).check()

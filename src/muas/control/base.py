@@ -104,6 +104,11 @@ class IntruderForecast:
     NACp 8 / GVA 2, whose horizontal per-axis σ is 37.8 m): a surveillance error every step
     of the forecast shares and that a later forecast does not shrink (ADS-B's, correlated
     over a minute); 0: none (the white noise, averaged out by the tracker)."""
+    made_s: float | None = None
+    """When the forecast was made, s on the monitor's clock: how a planner that remembers
+    earlier forecasts (``RiskMpcSettings.forecast_memory_s``) tells their ages also across
+    steps it was not called in (the UAV back on its path). None: unknown (the planner then
+    counts the steps it was called in)."""
 
     def check(self) -> None:
         """Refuse inconsistent shapes or non-finite values, naming the field."""
@@ -123,6 +128,8 @@ class IntruderForecast:
             raise MuasInputError(
                 f"intruder forecast position_sigma_m must be >= 0, got {self.position_sigma_m}"
             )
+        if self.made_s is not None and not math.isfinite(self.made_s):
+            raise MuasInputError(f"intruder forecast made_s must be finite, got {self.made_s}")
         if not (self.step_s > 0 and self.age_s >= 0):
             raise MuasInputError(
                 f"intruder forecast needs step > 0 and age >= 0, got {self.step_s}, {self.age_s}"

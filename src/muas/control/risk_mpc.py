@@ -385,6 +385,7 @@ class RiskMpcController:
         """(H+1, 6) the strategic plan's states."""
         self._plan_age_s = 0.0
         self._last_forecast_age = math.inf
+        self._last_forecast_made: float | None = None
         self._side: FloatArray | None = None
         self._level = False
         """Whether the last plan avoided across only (``level_when_unknown``)."""
@@ -402,7 +403,8 @@ class RiskMpcController:
         self._clock_s = 0.0
         """Time since the last reset, s (one control step per solve)."""
         self._memory: list[tuple[float, IntruderForecast]] = []
-        """Recent forecasts and when they were made (``_clock_s``), for ``forecast_memory_s``."""
+        """Recent forecasts and when they were made (``IntruderForecast.made_s``, else
+        ``_clock_s``), for ``forecast_memory_s``."""
         self.remembered_rows = 0
         """Plan steps whose separation was kept from an earlier forecast than the latest
         (``forecast_memory_s``)."""
@@ -589,18 +591,23 @@ class RiskMpcController:
         remembered ones (of the same shape) comes nearest the ``guess`` (H, 3) less its
         margin (horizontally where ``across``: the cylinder's plans; else in 3-D)."""
         h = len(forecast.positions) - 1
-        made = self._clock_s - forecast.age_s
+        # Ages on the monitor's clock where the forecast has it (steps the controller was
+        # not called in count too), else on the controller's own.
+        timed = forecast.made_s is not None
+        now = forecast.made_s + forecast.age_s if forecast.made_s is not None else self._clock_s
+        made = now - forecast.age_s
         keep = self.risk.forecast_memory_s
         self._memory = [
             (t, f)
             for t, f in self._memory
-            if self._clock_s - t <= keep + 1e-9
+            if 0.0 <= now - t <= keep + 1e-9
+            and (f.made_s is not None) == timed
             and len(f.positions) == h + 1
             and f.step_s == forecast.step_s
             and abs(t - made) > 1e-9
         ]
         choices = [(intruder, margin)] + [
-            self._aligned(f, self._clock_s - t, estimate) for t, f in self._memory
+            self._aligned(f, now - t, estimate) for t, f in self._memory
         ]
         self._memory.append((made, forecast))
         if len(choices) == 1:
@@ -714,7 +721,12 @@ class RiskMpcController:
         forecast = problem.forecast
         if forecast is not None and problem.intruder_positions is not None:
             fresh = forecast.age_s < self._last_forecast_age - 1e-9
+            if forecast.made_s is not None:
+                # A new forecast however many steps were skipped (also one at age 0 after
+                # the last one seen at age 0).
+                fresh = forecast.made_s != self._last_forecast_made
             self._last_forecast_age = forecast.age_s
+            self._last_forecast_made = forecast.made_s
             if fresh or self._plan is None:
                 self._replan(problem, forecast)
         tactical = replace(

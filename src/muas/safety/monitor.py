@@ -386,6 +386,7 @@ class SafetyMonitor:
             reference=self.path.states(t + offsets),
             vertical_spread_m=self._forecast_vertical_rmse,
             position_sigma_m=math.sqrt(self._sensor_var),
+            made_s=self._forecast_t,
         )
 
     @staticmethod
