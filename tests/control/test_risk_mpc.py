@@ -510,12 +510,15 @@ def test_a_forecast_that_swings_away_releases_the_plan_only_after_the_memory() -
         plans[memory] = clearance(controller)
         if memory:
             assert controller.remembered_rows > 0
-            # Four more seconds of forecasts that go away: the crossing one has expired.
-            for _ in range(4):
+            # More forecasts that go away, one a second: the crossing one (made at 0 s) is
+            # kept clear of up to 3 s after it was made and has expired at 4 s.
+            held = []
+            for _ in range(3):
                 for tenth in range(1, 10):
                     controller.solve(problem(away, tenth / 10))
-                controller.solve(problem(away, 0.0))
-            assert clearance(controller) < 100.0
+                controller.solve(problem(away, 0.0))  # made at 2, 3 and 4 s
+                held.append(clearance(controller) >= 150.0)
+            assert held == [True, True, False]
     assert plans[0.0] < 100.0  # back to the path at once
     assert plans[3.0] >= 150.0  # still clear of the earlier forecast
     with pytest.raises(MuasInputError, match="forecast_memory_s must be >= 0 s, got -1"):

@@ -307,6 +307,21 @@ def test_the_planner_gets_the_forecast_s_vertical_spread_where_it_has_one(
         assert last.vertical_spread_m is None
 
 
+def test_the_planner_s_forecasts_carry_the_time_they_were_made() -> None:
+    # made_s is the assessment's time on the monitor's clock: made_s + age_s is the time of
+    # the step the planner is called at (0.1 s apart), made_s moves in whole assessments.
+    spy = ForecastSpy()
+    decisions = _head_on(SafetyMonitor(DEFAULT, PATH, CTR, spy), steps=200, miss_m=2.0)  # type: ignore[arg-type]
+    avoiding = [d.t for d in decisions if d.mode == "avoid"]
+    assert len(spy.forecasts) == len(avoiding) > 20
+    made = np.array([f.made_s for f in spy.forecasts])
+    ages = np.array([f.age_s for f in spy.forecasts])
+    np.testing.assert_allclose(made + ages, avoiding, atol=1e-9)
+    assert np.all(ages < 1.0 - 1e-9)
+    steps = np.diff(made)
+    assert set(np.round(steps[steps > 0], 9)) == {1.0}
+
+
 def test_the_planner_is_told_which_part_of_the_spread_is_the_surveillance_error() -> None:
     def last_forecast(sigma: tuple[float, float, float] | None) -> IntruderForecast:
         spy = ForecastSpy()

@@ -267,20 +267,8 @@ def test_risk_mpc_asked_about_the_nmac_volume_sees_a_pass_abeam_not_one_above() 
     predictor = physical_predictor("blend", "per-window-hv")
     nmac = SimulationSettings(risk_mpc_separation_m=152.4, risk_mpc_vertical_separation_m=30.48)
     sphere = SimulationSettings(risk_mpc_separation_m=152.4)
-    record = simulate(head_on(miss_m=100.0), method, predictor, 1.0, 0, nmac)
-    abeam = record.metrics
+    abeam = simulate(head_on(miss_m=100.0), method, predictor, 1.0, 0, nmac).metrics
     assert np.isfinite(abeam["alert_time_s"])
-    # Each assessment's P_total is scored over the look-ahead it was computed for:
-    # risk-mpc's own k where it has one, not the monitor's 10.
-    from muas.simulation.metrics import window_minimum_m
-
-    short = dataclasses.replace(nmac, risk_mpc_joint_steps=6)
-    shorter = simulate(head_on(miss_m=100.0), method, predictor, 1.0, 0, short)
-    starts = np.asarray(shorter.metrics["assessment_t_s"])
-    relative = shorter.intruder - shorter.own[:, :3]
-    scored = np.asarray(shorter.metrics["assessment_min_separation_m"])
-    np.testing.assert_allclose(scored, window_minimum_m(shorter.t, relative, starts, 6.0))
-    assert np.any(scored > window_minimum_m(shorter.t, relative, starts, 10.0) + 1.0)
     assert abeam["min_separation_h_m"] > 152.4
     above = head_on(miss_m=100.0, vertical_m=60.0)
     quiet = simulate(above, method, predictor, 1.0, 0, nmac).metrics
@@ -288,6 +276,30 @@ def test_risk_mpc_asked_about_the_nmac_volume_sees_a_pass_abeam_not_one_above() 
     assert quiet["max_deviation_m"] < 5.0
     loud = simulate(above, method, predictor, 1.0, 0, sphere).metrics
     assert np.isfinite(loud["alert_time_s"])
+
+
+def test_a_risk_mpc_run_scores_its_assessments_over_its_own_look_ahead() -> None:
+    # Each assessment's P_total is scored over the look-ahead it was computed for:
+    # risk-mpc's own k where it has one (6 here), not the monitor's 10.
+    from muas.simulation.metrics import window_minimum_m
+    from muas.simulation.wiring import SimulationSettings
+
+    method = parse_method("risk-mpc:blend")
+    predictor = physical_predictor("blend", "per-window-hv")
+    short = SimulationSettings(
+        risk_mpc_separation_m=152.4, risk_mpc_vertical_separation_m=30.48, risk_mpc_joint_steps=6
+    )
+    assert short.monitor.tdc.joint_steps == 10
+    record = simulate(head_on(miss_m=100.0), method, predictor, 1.0, 0, short)
+    starts = np.asarray(record.metrics["assessment_t_s"])
+    relative = record.intruder - record.own[:, :3]
+    scored = np.asarray(record.metrics["assessment_min_separation_m"])
+    np.testing.assert_allclose(scored, window_minimum_m(record.t, relative, starts, 6.0))
+    assert np.any(scored > window_minimum_m(record.t, relative, starts, 10.0) + 1.0)
+    # The cones' whole reach: k - 1 + Tc steps (Tc = 10).
+    reach = np.asarray(record.metrics["assessment_min_separation_reach_m"])
+    steps = 6 - 1 + short.monitor.tdc.cone_steps
+    np.testing.assert_allclose(reach, window_minimum_m(record.t, relative, starts, steps * 1.0))
 
 
 def test_nmac_alerting_changes_risk_mpc_only() -> None:

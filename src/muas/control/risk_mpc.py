@@ -155,12 +155,18 @@ class RiskMpcSettings:
     forecast_memory_s: float = 3.0
     """A forecast that swings away does not release the plan at once: each plan keeps its
     separation, step by step, from whichever of the forecasts made in the last this many
-    seconds (each started at the tracker's current estimate, as the latest is) comes
-    nearest the plan's guess, s. A weaving intruder's forecast, made inside one of its
-    turns, extrapolates that turn away from the UAV's path for a few seconds; plans made
-    from it alone returned to the path and met the intruder when it turned back (default
-    suite σ = 1 m, 391 and 743: both pass now). 3 s, the monitor's ``release_s``, was set
-    once, not swept. 0: the latest forecast only (the behaviour before session 17)."""
+    seconds (each read at its age — on the monitor's clock, ``IntruderForecast.made_s``,
+    where the forecast has it — and started at the tracker's current estimate, as the
+    latest is) comes nearest the previous plan less its margin, s. The choice is made once
+    per replan and serves every plan tried then (fresh, other side, above, below);
+    horizontal where passes above or below are on. A weaving intruder's forecast, made
+    inside one of its turns, extrapolates that turn away from the UAV's path for a few
+    seconds; plans made from it alone returned to the path and met the intruder when it
+    turned back (default suite σ = 1 m, 391 and 743: both pass now). 3 s, the monitor's
+    ``release_s``, was set once, not swept. 0: the latest forecast only (the plans before
+    session 17; a forecast with ``made_s`` is now planned when it is new by that time, not
+    when its age fell, also with 0 — they differ only when the UAV avoids again after
+    flying its path)."""
     tactical_vo: bool = True
     """The tactical layer is VO-MPC (True) or plain MPC (False)."""
     vo_side: VoSideSettings = field(default_factory=VoSideSettings)
@@ -403,8 +409,8 @@ class RiskMpcController:
         self._clock_s = 0.0
         """Time since the last reset, s (one control step per solve)."""
         self._memory: list[tuple[float, IntruderForecast]] = []
-        """Recent forecasts and when they were made (``IntruderForecast.made_s``, else
-        ``_clock_s``), for ``forecast_memory_s``."""
+        """Recent forecasts and when they were made, s (``IntruderForecast.made_s``, else
+        ``_clock_s − age_s`` when first planned), for ``forecast_memory_s``."""
         self.remembered_rows = 0
         """Plan steps whose separation was kept from an earlier forecast than the latest
         (``forecast_memory_s``)."""
@@ -586,13 +592,17 @@ class RiskMpcController:
         margin: FloatArray,
         across: bool,
     ) -> tuple[FloatArray, FloatArray]:
-        """The intruder (H+1, 3) and margin (H,) a plan keeps its separation from with
-        ``forecast_memory_s``: at each step 1..H, whichever of the latest forecast and the
-        remembered ones (of the same shape) comes nearest the ``guess`` (H, 3) less its
-        margin (horizontally where ``across``: the cylinder's plans; else in 3-D)."""
+        """The intruder (H+1, 3) and margin (H,), m, a plan keeps its separation from with
+        ``forecast_memory_s``: at each step 1..H, whichever of the latest forecast
+        (``intruder``, ``margin``: its own) and the remembered ones (of the same shape, each
+        started at the tracker's ``estimate`` (3,), m) comes nearest the ``guess`` (H, 3),
+        m, less its margin (horizontally where ``across``: the cylinder's plans; else in
+        3-D). Forgets the forecasts older than the memory and remembers the latest.
+
+        Ages are on the monitor's clock where the forecasts carry it (the steps the
+        controller was not called in count too); else on the controller's own, which
+        counts only its solves."""
         h = len(forecast.positions) - 1
-        # Ages on the monitor's clock where the forecast has it (steps the controller was
-        # not called in count too), else on the controller's own.
         timed = forecast.made_s is not None
         now = forecast.made_s + forecast.age_s if forecast.made_s is not None else self._clock_s
         made = now - forecast.age_s
@@ -605,6 +615,7 @@ class RiskMpcController:
             and len(f.positions) == h + 1
             and f.step_s == forecast.step_s
             and abs(t - made) > 1e-9
+            and f is not forecast  # the same forecast planned again (no plan to follow)
         ]
         choices = [(intruder, margin)] + [
             self._aligned(f, now - t, estimate) for t, f in self._memory

@@ -47,7 +47,7 @@ from muas.simulation.sensors import (
     WhiteSensor,
     intruder_reports,
 )
-from muas.simulation.wiring import SimulationSettings, build_monitor, risk_tdc_settings
+from muas.simulation.wiring import SimulationSettings, build_monitor
 from muas.types import FloatArray
 
 
@@ -340,7 +340,7 @@ def simulate(
     )
     metrics["avoid_steps"] = sum(m == "avoid" for m in modes)
     # The windows the run's own P_total looks over (risk-mpc's k where it has its own).
-    tdc = risk_tdc_settings(method, settings)
+    tdc = monitor.settings.tdc
     metrics.update(
         event_metrics(
             t,
