@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -50,3 +52,14 @@ def straight_frame(n_traj: int = 2, n_points: int = 20, dt: float = 0.5) -> pd.D
 @pytest.fixture
 def frame() -> pd.DataFrame:
     return straight_frame()
+
+
+def run_muas(*args: str, timeout_s: float = 300) -> subprocess.CompletedProcess[str]:
+    """``muas ARGS`` in a fresh interpreter, as a user runs it (output captured)."""
+    return subprocess.run(
+        [sys.executable, "-m", "muas.cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )

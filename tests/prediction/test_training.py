@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +15,7 @@ from muas.prediction.neural import NetworkSettings, NeuralPredictor, SequenceNet
 from muas.prediction.pipeline import ModelBundle
 from muas.prediction.representation import TrackAligned, rotate
 from muas.prediction.store import ModelDirError, load_bundle
+from tests.conftest import run_muas
 
 
 def test_a_short_training_run_lowers_validation_loss(small_bundle: ModelBundle) -> None:
@@ -103,17 +102,6 @@ def test_save_and_load_give_identical_forecasts(
         np.testing.assert_allclose(after.vertical_rmse, before.vertical_rmse, rtol=1e-9)
 
 
-def _muas(*args: str) -> subprocess.CompletedProcess[str]:
-    """``muas ARGS`` in a fresh interpreter, as a user runs it."""
-    return subprocess.run(
-        [sys.executable, "-m", "muas.cli.main", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
-
-
 def _older_copy(saved: Path, copy: Path, *keys: str) -> Path:
     """A copy of the model directory ``saved`` whose config lacks ``keys`` (as one written
     before they existed)."""
@@ -152,7 +140,7 @@ def test_a_model_directory_without_spreads_loads_averaged_only(
     # A campaign that would fail every run on it says so once, before any work.
     out = tmp_path / "campaign"
     args = ["--model-dir", str(copy), "--methods", "vo-mpc:lstm", "--spread", "per-window"]
-    result = _muas("campaign", *args, "--out", str(out))
+    result = run_muas("campaign", *args, "--out", str(out))
     assert result.returncode == 2
     assert "'lstm' model has no per-window spread" in result.stderr
     assert not out.exists()
@@ -266,7 +254,7 @@ def test_a_learned_predictor_flies_nmac_alerting_with_its_own_hv_spreads(
     alert (its horizontal and vertical spreads apart), as a physical predictor's prior does."""
     out = tmp_path / "sim"
     args = ["--model-dir", str(saved_bundle), "--method", "risk-mpc:lstm", "--risk-volume", "nmac"]
-    result = _muas("simulate", *args, "--out", str(out))
+    result = run_muas("simulate", *args, "--out", str(out))
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert (metrics["predictor"], metrics["risk_volume"], metrics["spread"]) == (

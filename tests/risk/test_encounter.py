@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +16,7 @@ from muas.prediction.priors import physical_predictor
 from muas.risk import TdcEstimator, TdcSettings
 from muas.risk.calibration import EncounterWorld, reliability
 from muas.risk.encounter import encounter_risk
+from tests.conftest import run_muas
 
 
 def head_on_table(offset_m: float = 5.0, dt: float = 0.1) -> pd.DataFrame:
@@ -72,21 +71,11 @@ def test_encounter_errors() -> None:
         )
 
 
-def muas(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "muas.cli.main", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
-
-
 def test_risk_command_writes_the_report(tmp_path: Path) -> None:
     data = tmp_path / "encounter.csv"
     head_on_table().to_csv(data, index=False)
     out = tmp_path / "risk"
-    result = muas(
+    result = run_muas(
         "risk",
         "--data",
         str(data),
@@ -135,7 +124,7 @@ def test_risk_command_writes_the_report(tmp_path: Path) -> None:
 def test_risk_command_bad_input(tmp_path: Path, args: list[str], message: str) -> None:
     data = tmp_path / "encounter.csv"
     head_on_table().to_csv(data, index=False)
-    result = muas("risk", "--data", str(data), "--out", str(tmp_path / "out"), *args)
+    result = run_muas("risk", "--data", str(data), "--out", str(tmp_path / "out"), *args)
     assert result.returncode == 2
     assert message in result.stderr
     assert not (tmp_path / "out").exists()

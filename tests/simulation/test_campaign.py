@@ -29,6 +29,7 @@ from muas.simulation.provenance import (
 )
 from muas.simulation.suites import TrafficDraw, TrafficSampler, TrafficSuiteSettings
 from muas.simulation.wiring import with_tdc
+from tests.conftest import run_muas
 
 # Short encounters and fewer Monte Carlo trials keep these tests to seconds.
 SUITE = SuiteSettings(time_to_cpa_s=(10.0, 12.0), after_cpa_s=4.0)
@@ -289,16 +290,6 @@ def test_an_encounter_model_campaign_records_events_and_geometry(tmp_path: Path)
         assert (tmp_path / "c" / name).is_file()
 
 
-def _muas(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "muas.cli.main", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-
-
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -315,7 +306,9 @@ def test_campaign_refuses_bad_daa_options(tmp_path: Path, args: list[str], messa
     bad.write_text("# labels_initial\nnot a model\n")
     args = [str(bad) if a == "BAD" else a for a in args]
     out = tmp_path / "out"
-    result = _muas("campaign", "--encounters", "1", "--noise", "1", *args, "--out", str(out))
+    result = run_muas(
+        "campaign", "--encounters", "1", "--noise", "1", *args, "--out", str(out), timeout_s=120
+    )
     assert result.returncode == 2, result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, result.stderr
@@ -369,7 +362,7 @@ def test_intruders_seen_in_training_are_refused_by_content(small_dataset, tmp_pa
     # The command line refuses before writing anything.
     data = write_table(intruders, tmp_path / "intruders.parquet")
     out = tmp_path / "out"
-    result = _muas(
+    result = run_muas(
         "campaign",
         "--encounters",
         "1",
@@ -383,6 +376,7 @@ def test_intruders_seen_in_training_are_refused_by_content(small_dataset, tmp_pa
         str(stored),
         "--out",
         str(out),
+        timeout_s=120,
     )
     assert result.returncode == 2, result.stderr
     assert "same flight as a train/val trajectory" in result.stderr
