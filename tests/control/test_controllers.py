@@ -122,6 +122,34 @@ def test_qp_and_ipopt_fly_the_same_vo_mpc_path(encounter: str) -> None:
     assert abs(qp.separation_m.min() - nlp.separation_m.min()) < 0.5
 
 
+@pytest.mark.parametrize("method", ["mpc", "vo-mpc"])
+def test_a_qp_osqp_is_slow_on_goes_to_the_interior_point_method(method: str) -> None:
+    # Head-on, near the closest approach the separation rows bind and ADMM takes
+    # hundreds to thousands of iterations (measured up to 2 255): past the cap the same
+    # QP is solved by PIQP, so no step pays for OSQP's tail and the flight is the same.
+    from muas.control.qp import OsqpController
+
+    vo = method == "vo-mpc"
+    capped = OsqpController(DEFAULT, vo=vo)
+    alone = OsqpController(DEFAULT, vo=vo, interior_point_after=None)
+    flown = {c: fly(c, standard_encounter("head-on")) for c in (capped, alone)}
+    iterations = {c: np.array([r.iterations for r in f.results]) for c, f in flown.items()}
+    assert alone.interior_point_solves == 0
+    assert iterations[alone].max() > 600
+    assert capped.interior_point_solves > 0
+    # OSQP's 200 iterations plus PIQP's (tens): never OSQP's tail.
+    assert iterations[capped].max() < 300
+    for f in flown.values():
+        assert all(r.status == "optimal" and not r.fallback for r in f.results)
+    separation = {c: f.separation_m.min() for c, f in flown.items()}
+    assert abs(separation[capped] - separation[alone]) < 0.5
+    # OSQP's eps_rel 1e-3 against PIQP's 1e-9 on a ~320 m path: measured 0.5 m (mpc)
+    # and 2.0 m (vo-mpc), well inside the 8 m stated between OSQP and IPOPT above.
+    assert np.abs(flown[capped].own[:, :3] - flown[alone].own[:, :3]).max() < 4.0
+    with pytest.raises(ValueError, match="interior_point_after"):
+        OsqpController(DEFAULT, interior_point_after=0)
+
+
 def _vo_problem(model: UavModel) -> tuple[ControlProblem, np.ndarray]:
     encounter = standard_encounter("head-on", time_to_cpa_s=10.0, miss_m=5.0)
     intruder = encounter.intruder.positions(np.arange(model.horizon + 1) * model.dt_s)

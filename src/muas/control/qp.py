@@ -15,6 +15,14 @@ machine-dependent). Separation rows are soft with an L1 plus quadratic
 penalty large enough that the solver only gives separation away when no
 feasible plan exists, which keeps the QP feasible and well conditioned when
 a constraint cannot be met in time.
+
+OSQP gets ``interior_point_after`` (200) iterations; a QP it has not solved by then is
+solved afresh by PIQP, an interior-point method whose iteration count hardly depends on
+the conditioning. ADMM converges slowly exactly where the separation rows are active
+near the closest approach (measured on the bench encounters: 20 iterations at the
+median, 800–2 300 at the tail, 4–11 ms), so the cap bounds the decision time where it
+matters (the same QP, a more accurate answer) and leaves every other step OSQP's.
+``interior_point_after=None`` is OSQP alone up to ``max_iter`` (the behaviour before).
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ import math
 
 import numpy as np
 import osqp
+import piqp
 import scipy.sparse as sp
 
 from muas.control.base import (
@@ -37,6 +46,8 @@ from muas.control.separation import chosen_separation
 from muas.types import FloatArray
 
 _INF = 1e30
+_FINITE = 1e29
+"""Bounds at or beyond this magnitude are infinite (the QP writes ±1e30)."""
 _SOLVED = 1
 
 
@@ -57,10 +68,16 @@ class OsqpController(PlanningController):
         eps_abs: float = 1e-4,
         eps_rel: float = 1e-3,
         max_iter: int = 4000,
+        interior_point_after: int | None = 200,
     ) -> None:
         super().__init__(model, settings or AvoidanceSettings(), vo)
+        if interior_point_after is not None and interior_point_after < 1:
+            raise ValueError(f"interior_point_after must be ≥ 1, got {interior_point_after}")
         self.eps_abs, self.eps_rel = eps_abs, eps_rel
         self.max_iter = max_iter
+        self.interior_point_after = interior_point_after
+        self.interior_point_solves = 0
+        """QPs handed to PIQP since construction (OSQP did not solve them in time)."""
         self._build()
 
     def reset(self) -> None:
@@ -216,7 +233,9 @@ class OsqpController(PlanningController):
             self._upper_base.copy(),
             eps_abs=self.eps_abs,
             eps_rel=self.eps_rel,
-            max_iter=self.max_iter,
+            max_iter=self.max_iter
+            if self.interior_point_after is None
+            else min(self.max_iter, self.interior_point_after),
             polishing=False,
             check_termination=5,
             # A fixed ρ-update interval: OSQP's default (0) times itself, which
@@ -285,5 +304,44 @@ class OsqpController(PlanningController):
         except ValueError as error:  # OSQP refuses data it cannot use (non-finite, ...)
             raise SolverFailure(f"OSQP: {error}") from error
         ok = result.info.status_val == _SOLVED
+        iterations = int(result.info.iter)
+        if not ok and self.interior_point_after is not None:
+            self.interior_point_solves += 1
+            x, status, more = self._interior_point(q, lower, upper, a_values)
+            return x, status, iterations + more, x is not None
         status = "solved" if ok else str(result.info.status)
-        return (np.asarray(result.x) if ok else None), status, int(result.info.iter), ok
+        return (np.asarray(result.x) if ok else None), status, iterations, ok
+
+    def _interior_point(
+        self, q: FloatArray, lower: FloatArray, upper: FloatArray, a_values: FloatArray
+    ) -> tuple[FloatArray | None, str, int]:
+        """The same QP solved by PIQP from scratch: (z or None, status, iterations).
+
+        Rows with l = u are PIQP's equalities (the dynamics), rows with one finite bound
+        its two-sided inequalities (±1e30 becomes ±inf); rows free on both sides (the
+        separation rows of inactive steps) are left out, as PIQP asks."""
+        a = self._a_csc.copy()
+        a.data = np.asarray(a_values, dtype=np.float64)
+        a_rows = a.tocsr()
+        lower_inf = np.where(lower <= -_FINITE, -np.inf, lower)
+        upper_inf = np.where(upper >= _FINITE, np.inf, upper)
+        equal = lower == upper
+        inequal = ~equal & (np.isfinite(lower_inf) | np.isfinite(upper_inf))
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(upper[equal]))):
+            raise SolverFailure("PIQP: non-finite problem data")
+        solver = piqp.SparseSolver()
+        solver.settings.verbose = False
+        solver.setup(
+            self._p_mat,
+            q,
+            a_rows[equal].tocsc(),
+            upper[equal],
+            a_rows[inequal].tocsc(),
+            lower_inf[inequal],
+            upper_inf[inequal],
+        )
+        status = solver.solve()
+        iterations = int(solver.result.info.iter)
+        if status != piqp.PIQP_SOLVED:
+            return None, f"PIQP: {status.name}", iterations
+        return np.asarray(solver.result.x, dtype=np.float64), "solved", iterations
