@@ -78,6 +78,7 @@ class OsqpController(PlanningController):
         self.interior_point_after = interior_point_after
         self.interior_point_solves = 0
         """QPs handed to PIQP since construction (OSQP did not solve them in time)."""
+        self._duals: FloatArray | None = None
         self._build()
 
     def reset(self) -> None:
@@ -308,6 +309,10 @@ class OsqpController(PlanningController):
         if not ok and self.interior_point_after is not None:
             self.interior_point_solves += 1
             x, status, more = self._interior_point(q, lower, upper, a_values)
+            if x is not None and self._duals is not None:
+                # OSQP starts its next solve from this answer, not from its own
+                # unfinished iterate (whose duals cost the following steps iterations).
+                self._solver.warm_start(x=x, y=self._duals)
             return x, status, iterations + more, x is not None
         status = "solved" if ok else str(result.info.status)
         return (np.asarray(result.x) if ok else None), status, iterations, ok
@@ -342,6 +347,13 @@ class OsqpController(PlanningController):
         )
         status = solver.solve()
         iterations = int(solver.result.info.iter)
+        self._duals = None
         if status != piqp.PIQP_SOLVED:
             return None, f"PIQP: {status.name}", iterations
+        # OSQP's duals (P z + q + Aᵀy = 0): PIQP's y on the equalities, z_u − z_l on the
+        # inequalities, 0 on the rows left out.
+        duals = np.zeros(len(lower))
+        duals[equal] = solver.result.y
+        duals[inequal] = np.asarray(solver.result.z_u) - np.asarray(solver.result.z_l)
+        self._duals = duals
         return np.asarray(solver.result.x, dtype=np.float64), "solved", iterations
