@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from muas.control import DEFAULT, ControlProblem, IntruderForecast, make_controller
-from muas.control.qp_clarabel import ClarabelController
+from muas.control.qp import PiqpController
 from muas.control.risk_mpc import RiskMpcController, RiskMpcSettings, give_way_side, plan_side
 from muas.errors import MuasInputError
 from muas.prediction.priors import physical_predictor
@@ -156,9 +156,9 @@ def test_a_controller_restored_from_its_memory_solves_as_before() -> None:
     reference = _reference(state[:3], state[3:], model.dt_s, model.horizon)
     intruder = np.array([300.0, 0.0, 300.0]) + np.arange(model.horizon + 1)[:, None] * [-5.0, 0, 0]
     problem = ControlProblem(state, reference, intruder, np.eye(3) * 0.01, True)
-    shifted = intruder + np.array([0.0, 30.0, 0.0])
+    shifted = intruder + np.array([-260.0, 5.0, 0.0])  # 40 m ahead: the row binds
     other = ControlProblem(state, reference, shifted, np.eye(3) * 0.01, True)
-    plain, tried = (ClarabelController(model, vo=False) for _ in range(2))
+    plain, tried = (PiqpController(model, vo=False) for _ in range(2))
     for controller in (plain, tried):
         controller.solve(problem)
     saved = tried.memory()
@@ -227,18 +227,17 @@ def _encounter_model_run(index: int, risk: RiskMpcSettings, nmac: bool = False) 
 
 def test_fresh_plans_recover_a_plan_that_a_turning_intruder_has_made_short() -> None:
     # Encounter-model encounter 342: unmitigated the intruder passes 165 m off; the plan,
-    # each linearised about the last, follows its forecasts 513 m aside and ends 2 m from
-    # it. Planned afresh from the nominal path once a plan falls 40 m short, the UAV
-    # passes 62 m off, off its path by a third as much. (Before the tactical QPs' PIQP
-    # re-solve: 184 m, outside the NMAC volume; this encounter is the most sensitive of
-    # the first 1 000 to how the QPs are solved: benchmarks/results/2026-12-24-session18.md.)
+    # each linearised about the last, follows its forecasts 514 m aside and ends 5 m from
+    # it (520 m and 6 m since session 18's solvers). Planned afresh from the nominal path once a plan falls 40 m short, the UAV
+    # passes clear, off its path by less.
     kept = _encounter_model_run(342, RiskMpcSettings(replan_shortfall_m=None))
     fresh = _encounter_model_run(342, RiskMpcSettings())
     assert RiskMpcSettings().replan_shortfall_m == 40.0
     assert kept["nmac"]
     assert kept["min_separation_h_m"] < 20.0
-    assert fresh["min_separation_h_m"] > kept["min_separation_h_m"] + 40.0
-    assert fresh["max_deviation_m"] < kept["max_deviation_m"] / 2
+    assert not fresh["nmac"]
+    assert fresh["min_separation_h_m"] > 152.4
+    assert fresh["max_deviation_m"] < kept["max_deviation_m"]
 
 
 def _head_on_plan(

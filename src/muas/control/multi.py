@@ -15,7 +15,7 @@ the unit normal on the side the UAV keeps from that intruder (its right of way).
 The positions are condensed (p_k is linear in the controls), so the QP has
 3·H + M·H variables and is solved by Clarabel, an interior-point method
 (OSQP's ADMM hit its iteration limit on the single-intruder version of this
-problem, :mod:`muas.control.qp_clarabel`).
+problem, :class:`muas.control.qp.PiqpController`).
 """
 
 from __future__ import annotations

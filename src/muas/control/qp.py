@@ -357,3 +357,32 @@ class OsqpController(PlanningController):
         duals[inequal] = np.asarray(solver.result.z_u) - np.asarray(solver.result.z_l)
         self._duals = duals
         return np.asarray(solver.result.x, dtype=np.float64), "solved", iterations
+
+
+class PiqpController(OsqpController):
+    """The QP of :class:`OsqpController` solved by PIQP alone, afresh each step.
+
+    For ``risk-mpc``'s strategic plan (1 s × 20 s, separation rows that often cannot all
+    be met in time), where OSQP's ADMM ran into its iteration limit (measured: 1 000–4 000
+    iterations, 25–110 ms, many unsolved). An interior-point method's iteration count
+    hardly depends on the conditioning or on a good start. Same variables, cost and rows;
+    only the solve differs. (Clarabel solved it until session 18: PIQP is 30 % faster at
+    the largest decision steps with the same outcomes, benchmarks/results/2026-12-24-session18.md.)
+    """
+
+    solver = "piqp"
+
+    def _setup_solver(self) -> None:
+        # Nothing persists between solves: an interior-point method starts afresh.
+        pass
+
+    def _solve_qp(
+        self,
+        q: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        a_values: FloatArray,
+        warm: FloatArray,
+    ) -> tuple[FloatArray | None, str, int, bool]:
+        x, status, iterations = self._interior_point(q, lower, upper, a_values)
+        return x, status, iterations, x is not None

@@ -57,7 +57,7 @@ from muas.control.base import (
 from muas.control.geometry import right_of
 from muas.control.linearise import VoSideMemory, VoSideSettings
 from muas.control.model import UavModel
-from muas.control.qp_clarabel import ClarabelController
+from muas.control.qp import PiqpController
 from muas.errors import MuasInputError
 from muas.types import FloatArray
 
@@ -430,8 +430,8 @@ class RiskMpcController:
             planner = make_planning_controller("mpc", self.solver, model, self.settings)
             if self.solver == "osqp":
                 # The strategic QP is the same problem solved by an interior-point method:
-                # OSQP's ADMM hit its iteration limit on it (qp_clarabel.py).
-                planner = ClarabelController(model, self.settings, vo=False)
+                # OSQP's ADMM hit its iteration limit on it (PiqpController).
+                planner = PiqpController(model, self.settings, vo=False)
             planner.force_failure = self._force_failure
             self._planners[key] = planner
         return self._planners[key]
