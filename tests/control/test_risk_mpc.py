@@ -228,8 +228,8 @@ def _encounter_model_run(index: int, risk: RiskMpcSettings, nmac: bool = False) 
 def test_fresh_plans_recover_a_plan_that_a_turning_intruder_has_made_short() -> None:
     # Encounter-model encounter 342: unmitigated the intruder passes 165 m off; the plan,
     # each linearised about the last, follows its forecasts 514 m aside and ends 5 m from
-    # it (520 m and 6 m since session 18's solvers). Planned afresh from the nominal path once a plan falls 40 m short, the UAV
-    # passes clear, off its path by less.
+    # it (520 m and 6 m with session 18's solvers). Planned afresh from the nominal path
+    # once a plan falls 40 m short, the UAV passes clear, off its path by less.
     kept = _encounter_model_run(342, RiskMpcSettings(replan_shortfall_m=None))
     fresh = _encounter_model_run(342, RiskMpcSettings())
     assert RiskMpcSettings().replan_shortfall_m == 40.0
