@@ -8,14 +8,15 @@ and how far its plan is from a tightly solved reference (Clarabel at 1e-10):
 the largest control difference over the plan and the difference of the
 applied first control, in m/s².
 
-OSQP is timed as the loop uses it (one solver object, updated and warm
-started problem after problem); the others are set up per problem, as a
+OSQP is timed as the loop used it before session 18 (one solver object, updated
+and warm started problem after problem, up to 4 000 iterations; the loop now hands
+a QP to PIQP after 200, muas.control.qp); the others are set up per problem, as a
 drop-in replacement without their own warm start would be.
 
     python benchmarks/qp_solvers.py [--method vo-mpc] [--encounters 4] [--problems 1000]
 
-Solvers: osqp, clarabel (muas' dependencies); piqp, proxsuite, daqp when
-installed (``pip install piqp proxsuite daqp``; not muas dependencies).
+Solvers: osqp, clarabel, piqp (muas' dependencies); proxsuite, daqp when
+installed (``pip install proxsuite daqp``; not muas dependencies).
 """
 
 from __future__ import annotations

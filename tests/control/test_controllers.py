@@ -150,6 +150,45 @@ def test_a_qp_osqp_is_slow_on_goes_to_the_interior_point_method(method: str) -> 
         OsqpController(DEFAULT, interior_point_after=0)
 
 
+def test_the_interior_point_answer_carries_osqp_duals_and_refuses_nan() -> None:
+    # What PIQP hands back to OSQP: a solution and duals in OSQP's convention
+    # (P z + q + Aᵀy = 0), so that OSQP, warm started from them, stops at once.
+    from muas.control.base import SolverFailure
+    from muas.control.qp import OsqpController
+
+    recorded = []
+
+    class Recording(OsqpController):
+        def _solve_qp(self, q, lower, upper, a_values, warm):  # type: ignore[no-untyped-def]
+            result = super()._solve_qp(q, lower, upper, a_values, warm)
+            recorded.append((result[2], q.copy(), lower.copy(), upper.copy(), a_values.copy()))
+            return result
+
+    controller = Recording(DEFAULT, vo=True)
+    fly(controller, standard_encounter("head-on"))
+    _, q, lower, upper, values = max(recorded, key=lambda r: r[0])  # the hardest QP
+    x, duals, status, _ = controller._interior_point(q, lower, upper, values)
+    assert status == "solved"
+    assert x is not None
+    assert duals is not None
+    a = controller._a_csc.copy()
+    a.data = values
+    residual = controller._p_mat @ x + q + a.T @ duals
+    assert np.abs(residual).max() < 1e-6 * max(1.0, np.abs(q).max())
+    rows = a @ x
+    assert np.all(rows >= lower - 1e-5)
+    assert np.all(rows <= upper + 1e-5)
+    solver = controller._solver
+    solver.update(q=q, l=lower, u=upper, Ax=values)
+    solver.warm_start(x=x, y=duals)
+    # Measured: 5 (its first check); from the same x with zero duals: not in 200.
+    assert solver.solve(raise_error=False).info.iter <= 25
+    broken = lower.copy()
+    broken[len(broken) // 2] = np.nan
+    with pytest.raises(SolverFailure, match="non-finite"):
+        controller._interior_point(q, broken, upper, values)
+
+
 def _vo_problem(model: UavModel) -> tuple[ControlProblem, np.ndarray]:
     encounter = standard_encounter("head-on", time_to_cpa_s=10.0, miss_m=5.0)
     intruder = encounter.intruder.positions(np.arange(model.horizon + 1) * model.dt_s)

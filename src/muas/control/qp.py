@@ -19,10 +19,12 @@ a constraint cannot be met in time.
 OSQP gets ``interior_point_after`` (200) iterations; a QP it has not solved by then is
 solved afresh by PIQP, an interior-point method whose iteration count hardly depends on
 the conditioning. ADMM converges slowly exactly where the separation rows are active
-near the closest approach (measured on the bench encounters: 20 iterations at the
-median, 800–2 300 at the tail, 4–11 ms), so the cap bounds the decision time where it
-matters (the same QP, a more accurate answer) and leaves every other step OSQP's.
-``interior_point_after=None`` is OSQP alone up to ``max_iter`` (the behaviour before).
+near the closest approach (measured on the bench encounters: 10–20 iterations at the
+median, 800–2 255 at the tail, 4–11 ms), so the cap bounds the decision time where it
+matters (the same QP, a more accurate answer) and leaves every other step OSQP's. OSQP's
+next solve starts from PIQP's answer and duals. ``interior_point_after=None`` is OSQP
+alone up to ``max_iter`` (the behaviour before session 18); with a cap, ``max_iter``
+applies only where it is the smaller.
 """
 
 from __future__ import annotations
@@ -77,8 +79,8 @@ class OsqpController(PlanningController):
         self.max_iter = max_iter
         self.interior_point_after = interior_point_after
         self.interior_point_solves = 0
-        """QPs handed to PIQP since construction (OSQP did not solve them in time)."""
-        self._duals: FloatArray | None = None
+        """QPs handed to PIQP since construction: OSQP did not solve them within the cap
+        (or stopped otherwise unsolved)."""
         self._build()
 
     def reset(self) -> None:
@@ -297,7 +299,8 @@ class OsqpController(PlanningController):
         warm: FloatArray,
     ) -> tuple[FloatArray | None, str, int, bool]:
         """Solve min ½zᵀPz + qᵀz, l ≤ Az ≤ u with this step's data (A's CSC values in
-        ``a_values``); returns (z or None, the solver's status, iterations, solved)."""
+        ``a_values``); returns (z or None, the solver's status, iterations, solved).
+        Iterations are OSQP's plus PIQP's where PIQP solved it again."""
         try:
             self._solver.update(q=q, l=lower, u=upper, Ax=a_values)
             self._solver.warm_start(x=warm)
@@ -308,23 +311,28 @@ class OsqpController(PlanningController):
         iterations = int(result.info.iter)
         if not ok and self.interior_point_after is not None:
             self.interior_point_solves += 1
-            x, status, more = self._interior_point(q, lower, upper, a_values)
-            if x is not None and self._duals is not None:
+            x, duals, status, more = self._interior_point(q, lower, upper, a_values)
+            if x is not None and duals is not None:
                 # OSQP starts its next solve from this answer, not from its own
                 # unfinished iterate (whose duals cost the following steps iterations).
-                self._solver.warm_start(x=x, y=self._duals)
+                self._solver.warm_start(x=x, y=duals)
             return x, status, iterations + more, x is not None
         status = "solved" if ok else str(result.info.status)
         return (np.asarray(result.x) if ok else None), status, iterations, ok
 
     def _interior_point(
         self, q: FloatArray, lower: FloatArray, upper: FloatArray, a_values: FloatArray
-    ) -> tuple[FloatArray | None, str, int]:
-        """The same QP solved by PIQP from scratch: (z or None, status, iterations).
+    ) -> tuple[FloatArray | None, FloatArray | None, str, int]:
+        """The same QP solved by PIQP from scratch: (z or None, OSQP-convention duals y
+        (rows,) or None, status, iterations); PIQP's default tolerances (1e-8 / 1e-9).
 
         Rows with l = u are PIQP's equalities (the dynamics), rows with one finite bound
         its two-sided inequalities (±1e30 becomes ±inf); rows free on both sides (the
-        separation rows of inactive steps) are left out, as PIQP asks."""
+        separation rows of inactive steps) are left out, as PIQP asks.
+
+        Raises:
+            SolverFailure: non-finite data (NaN anywhere, or an infinite cost or equality),
+                or PIQP refused it."""
         a = self._a_csc.copy()
         a.data = np.asarray(a_values, dtype=np.float64)
         a_rows = a.tocsr()
@@ -332,31 +340,39 @@ class OsqpController(PlanningController):
         upper_inf = np.where(upper >= _FINITE, np.inf, upper)
         equal = lower == upper
         inequal = ~equal & (np.isfinite(lower_inf) | np.isfinite(upper_inf))
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(upper[equal]))):
+        finite = (
+            np.all(np.isfinite(q))
+            and np.all(np.isfinite(a.data))
+            and np.all(np.isfinite(upper[equal]))
+            and not (np.isnan(lower).any() or np.isnan(upper).any())
+        )
+        if not finite:
+            # PIQP would ignore a NaN bound and report the QP solved.
             raise SolverFailure("PIQP: non-finite problem data")
         solver = piqp.SparseSolver()
         solver.settings.verbose = False
-        solver.setup(
-            self._p_mat,
-            q,
-            a_rows[equal].tocsc(),
-            upper[equal],
-            a_rows[inequal].tocsc(),
-            lower_inf[inequal],
-            upper_inf[inequal],
-        )
-        status = solver.solve()
+        try:
+            solver.setup(
+                self._p_mat,
+                q,
+                a_rows[equal].tocsc(),
+                upper[equal],
+                a_rows[inequal].tocsc(),
+                lower_inf[inequal],
+                upper_inf[inequal],
+            )
+            status = solver.solve()
+        except (ValueError, RuntimeError) as error:
+            raise SolverFailure(f"PIQP: {error}") from error
         iterations = int(solver.result.info.iter)
-        self._duals = None
         if status != piqp.PIQP_SOLVED:
-            return None, f"PIQP: {status.name}", iterations
+            return None, None, f"PIQP: {status.name}", iterations
         # OSQP's duals (P z + q + Aᵀy = 0): PIQP's y on the equalities, z_u − z_l on the
         # inequalities, 0 on the rows left out.
         duals = np.zeros(len(lower))
         duals[equal] = solver.result.y
         duals[inequal] = np.asarray(solver.result.z_u) - np.asarray(solver.result.z_l)
-        self._duals = duals
-        return np.asarray(solver.result.x, dtype=np.float64), "solved", iterations
+        return np.asarray(solver.result.x, dtype=np.float64), duals, "solved", iterations
 
 
 class PiqpController(OsqpController):
@@ -366,11 +382,18 @@ class PiqpController(OsqpController):
     be met in time), where OSQP's ADMM ran into its iteration limit (measured: 1 000–4 000
     iterations, 25–110 ms, many unsolved). An interior-point method's iteration count
     hardly depends on the conditioning or on a good start. Same variables, cost and rows;
-    only the solve differs. (Clarabel solved it until session 18: PIQP is 30 % faster at
-    the largest decision steps with the same outcomes, benchmarks/results/2026-12-24-session18.md.)
+    only the solve differs. (Clarabel solved it until session 18; with PIQP the largest
+    decision steps are 0.5–0.74× as long with the same outcomes,
+    benchmarks/results/2026-12-24-session18.md.) PIQP runs at its default tolerances;
+    OSQP's settings do not apply.
     """
 
     solver = "piqp"
+
+    def __init__(
+        self, model: UavModel, settings: AvoidanceSettings | None = None, vo: bool = False
+    ) -> None:
+        super().__init__(model, settings, vo, interior_point_after=None)
 
     def _setup_solver(self) -> None:
         # Nothing persists between solves: an interior-point method starts afresh.
@@ -384,5 +407,5 @@ class PiqpController(OsqpController):
         a_values: FloatArray,
         warm: FloatArray,
     ) -> tuple[FloatArray | None, str, int, bool]:
-        x, status, iterations = self._interior_point(q, lower, upper, a_values)
+        x, _, status, iterations = self._interior_point(q, lower, upper, a_values)
         return x, status, iterations, x is not None
