@@ -257,25 +257,48 @@ def window_minimum_m(
 ) -> FloatArray:
     """Smallest 3-D separation (M,) m over ``[start, start + window_s]`` for each start (M,) s,
     on the piecewise-linear relative motion (T, 3) m at ``t`` (T,) s (clipped to the run)."""
-    out = np.full(len(starts_s), np.nan)
+    starts = np.asarray(starts_s, dtype=float)
     if len(t) < 2:
-        return np.full(len(starts_s), float(np.linalg.norm(relative[0])))
-    # Interval k covers [t_k, t_{k+1}]; a window uses the intervals it overlaps, with
-    # the partial first and last intervals cut at the window's ends.
-    for j, start in enumerate(np.asarray(starts_s, dtype=float)):
-        end = start + window_s
-        a = int(np.clip(np.searchsorted(t, start, side="right") - 1, 0, len(t) - 2))
-        b = int(np.clip(np.searchsorted(t, end, side="left"), a + 1, len(t) - 1))
-        p = _interpolate(t, relative, start)
-        q = _interpolate(t, relative, min(end, float(t[-1])))
-        points = np.vstack([p, relative[a + 1 : b], q]) if b > a + 1 else np.vstack([p, q])
-        distance, _ = interval_closest_approach(points)
-        out[j] = float(distance.min())
+        return np.full(len(starts), float(np.linalg.norm(relative[0])))
+    if len(starts) == 0:
+        return np.full(0, np.nan)
+    # Interval k covers [t_k, t_{k+1}]; a window uses the intervals it overlaps, with the
+    # partial first and last intervals cut at the window's ends: the whole intervals'
+    # minima are computed once for the run, the two cut ones per window (the same
+    # segments, so the same numbers, as one polyline per window).
+    last = len(t) - 2
+    ends = starts + window_s
+    first = np.clip(np.searchsorted(t, starts, side="right") - 1, 0, last)
+    after = np.clip(np.searchsorted(t, ends, side="left"), first + 1, last + 1)
+    p = _interpolate_many(t, relative, starts)
+    q = _interpolate_many(t, relative, np.minimum(ends, float(t[-1])))
+    whole, _ = interval_closest_approach(relative)
+    inner = after > first + 1  # a sample strictly inside: p → r_{a+1} ... r_{b−1} → q
+    head, _ = _segment_closest(p, np.where(inner[:, None], relative[first + 1], q))
+    tail, _ = _segment_closest(relative[after - 1], q)
+    out = np.where(inner, np.minimum(head, tail), head)
+    for j in np.flatnonzero(after > first + 2):  # whole intervals a+1 .. b−2
+        out[j] = min(out[j], float(whole[first[j] + 1 : after[j] - 1].min()))
     return out
 
 
-def _interpolate(t: FloatArray, relative: FloatArray, time: float) -> FloatArray:
-    return np.array([np.interp(time, t, relative[:, i]) for i in range(relative.shape[1])])
+def _segment_closest(start: FloatArray, end: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """:func:`interval_closest_approach` of the segments ``start`` → ``end`` (M, D) each."""
+    delta = end - start
+    length2 = np.einsum("ij,ij->i", delta, delta)
+    moving = length2 > 0
+    s = np.zeros(len(delta))
+    s[moving] = np.clip(
+        -np.einsum("ij,ij->i", start[moving], delta[moving]) / length2[moving], 0.0, 1.0
+    )
+    closest = start + s[:, None] * delta
+    distance: FloatArray = np.linalg.norm(closest, axis=1)
+    return distance, s
+
+
+def _interpolate_many(t: FloatArray, relative: FloatArray, times: FloatArray) -> FloatArray:
+    """``relative`` (T, D) interpolated at ``times`` (M,): (M, D)."""
+    return np.column_stack([np.interp(times, t, relative[:, i]) for i in range(relative.shape[1])])
 
 
 __all__ = [

@@ -75,14 +75,47 @@ class BayesianNetwork:
             raise ValueError(f"variable {self.labels[variable]!r} has no counts in this network")
         return entry
 
+    @cached_property
+    def _cumulative_tables(self) -> tuple[FloatArray | None, ...]:
+        out: list[FloatArray | None] = []
+        for entry in self._probabilities:
+            if entry is None:
+                out.append(None)
+                continue
+            probs, seen = entry
+            cumulative = np.cumsum(probs, axis=0)
+            # Scale each column to end at exactly 1 so that rounding never selects a
+            # trailing bin of probability zero (u < 1 always).
+            cumulative /= np.where(seen, cumulative[-1], 1.0)
+            out.append(cumulative)
+        return tuple(out)
+
+    def _cumulative(self, variable: int) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """``(C, seen)``: the cumulative of :meth:`probabilities` down each column, seen
+        columns scaled to end at 1 (per variable once: a track draws every second)."""
+        _, seen = self.probabilities(variable)
+        table = self._cumulative_tables[variable]
+        assert table is not None  # probabilities() raised where there are no counts
+        return table, seen
+
     def parent_configuration(self, variable: int, states: IntArray) -> IntArray:
         """Column index of each row's parent bins; ``states`` is (n, n_variables) bins."""
-        index = np.zeros(states.shape[0], dtype=np.int64)
-        stride = 1
-        for parent in self.parents[variable]:
-            index += states[:, parent] * stride
-            stride *= self.bins[parent]
+        parents, strides = self._strides[variable]
+        if parents.size == 0:
+            return np.zeros(states.shape[0], dtype=np.int64)
+        index: IntArray = states[:, parents] @ strides
         return index
+
+    @cached_property
+    def _strides(self) -> tuple[tuple[IntArray, IntArray], ...]:
+        """Per variable its parents and their column-major strides (integers: exact)."""
+        out = []
+        for variable in range(self.n_variables):
+            parents = np.asarray(self.parents[variable], dtype=np.int64)
+            sizes = [self.bins[p] for p in self.parents[variable]]
+            strides = np.cumprod([1, *sizes[:-1]], dtype=np.int64)[: len(sizes)]
+            out.append((parents, strides.astype(np.int64)))
+        return tuple(out)
 
     def draw(
         self,
@@ -96,13 +129,10 @@ class BayesianNetwork:
         Rows whose parent configuration was never seen get ``unseen`` (one bin per
         row) or, without it, a bin drawn uniformly.
         """
-        probs, seen = self.probabilities(variable)
+        cumulative_table, seen = self._cumulative(variable)
         columns = self.parent_configuration(variable, states)
-        cumulative = np.cumsum(probs[:, columns], axis=0)  # (r, n)
+        cumulative = cumulative_table[:, columns]  # (r, n)
         fresh = ~seen[columns]
-        # Scale each column to end at exactly 1 so that rounding never selects a
-        # trailing bin of probability zero (u < 1 always).
-        cumulative /= np.where(fresh, 1.0, cumulative[-1])
         u: FloatArray = rng.random((states.shape[0],))
         drawn: IntArray = (u[None, :] >= cumulative).sum(axis=0).astype(np.int64)
         if fresh.any():

@@ -377,13 +377,21 @@ def _integrate_clipped(
     high_n = np.broadcast_to(np.asarray(high, dtype=float), start.shape)
     outside = ((free < low_n[:, None]) | (free > high_n[:, None])).any(axis=1)
     if outside.any():
-        rows = np.flatnonzero(outside)
-        clipped = np.empty((rows.size, free.shape[1]))
-        clipped[:, 0] = start[rows]
-        for k in range(rate.shape[1]):
-            step = clipped[:, k] + rate[rows, k] * dt_s
-            clipped[:, k + 1] = np.clip(step, low_n[rows], high_n[rows])
-        free[rows] = clipped
+        for row in np.flatnonzero(outside):
+            # On floats, one track at a time (numpy calls on one-element arrays cost
+            # ~3 µs a step): the same operations as np.clip(x + r·dt, low, high),
+            # i.e. minimum(maximum(·, low), high), so the same numbers.
+            lo, hi = float(low_n[row]), float(high_n[row])
+            x = float(start[row])
+            path = [x]
+            for r in rate[row].tolist():
+                x = x + r * dt_s
+                if x < lo:
+                    x = lo
+                if x > hi:
+                    x = hi
+                path.append(x)
+            free[row] = path
     return free
 
 
