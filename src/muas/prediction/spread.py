@@ -135,9 +135,13 @@ class SpreadModel:
     def horizon(self) -> int:
         return int(self.coefficients.shape[0])
 
-    def spread(self, history: FloatArray) -> FloatArray:
-        """Per-axis spread (standard deviation) of each window's forecast, (n, H), metres."""
-        regressors = log_features(history)
+    def spread(self, history: FloatArray, regressors: FloatArray | None = None) -> FloatArray:
+        """Per-axis spread (standard deviation) of each window's forecast, (n, H), metres.
+
+        ``regressors``: :func:`log_features` of ``history`` where the caller has them (two
+        models of one history share them), else computed here."""
+        if regressors is None:
+            regressors = log_features(history)
         if self.low is not None and self.high is not None:
             regressors = np.clip(regressors, self.low, self.high)
         log_variance = regressors @ self.coefficients.T  # (n, H)
@@ -322,8 +326,11 @@ class WithSpread(Wrapper):
         windows = np.asarray(history, dtype=float)
         windows = (windows[None] if windows.ndim == 2 else windows)[:, -self.inner.history :]
         steps = raw.rmse.shape[1]
-        rmse = self.model.spread(windows)[:, :steps]
-        vertical = None if self.vertical is None else self.vertical.spread(windows)[:, :steps]
+        features = log_features(windows)
+        rmse = self.model.spread(windows, features)[:, :steps]
+        vertical = (
+            None if self.vertical is None else self.vertical.spread(windows, features)[:, :steps]
+        )
         if self.model.interval_z is None:
             return Forecast(
                 mean=raw.mean, rmse=rmse, covariance=raw.covariance, vertical_rmse=vertical
