@@ -357,3 +357,17 @@ def test_avoidance_goes_on_while_the_intruder_is_beside() -> None:
     assert all(mode == "avoid" for mode in held[plain.index("avoid") : first_release + 50])
     with pytest.raises(MuasInputError, match="release_horizontal_m"):
         MonitorSettings(release_horizontal_m=-1.0)
+
+
+def test_state_at_is_the_path_at_that_time() -> None:
+    from muas.safety import WaypointRoute
+    from muas.safety.paths import state_at
+
+    straight = StraightPath(np.array([10.0, -3.0, 300.0]), np.array([19.7, 3.1, -0.4]))
+    route = WaypointRoute(
+        np.array([[0.0, 0.0, 300.0], [800.0, 0.0, 300.0], [800.0, 900.0, 320.0]]), 20.0
+    )
+    for path in (straight, route):
+        for t in (0.0, 0.1, 3.3, 41.7, 87.25):
+            # Bitwise: the loop's nominal steps use it instead of ``states``.
+            assert np.array_equal(state_at(path, t), path.states(np.array([t]))[0])

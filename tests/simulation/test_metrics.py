@@ -133,3 +133,20 @@ def test_window_minimum_matches_a_dense_evaluation() -> None:
     for start, value in zip(starts, found, strict=True):
         window = (fine >= start) & (fine <= min(start + 2.0, 10.0))
         assert value == pytest.approx(distance[window].min(), abs=1e-3)
+
+
+@pytest.mark.parametrize("window_s", [0.04, 0.1, 0.25, 30.0])
+def test_window_minimum_of_short_and_overlong_windows(window_s: float) -> None:
+    # Windows inside one interval (no sample within), on a sample, and past the run's end.
+    t = np.arange(41) * 0.1
+    rng = np.random.default_rng(5)
+    relative = np.cumsum(rng.normal(0.0, 8.0, (41, 3)), axis=0) + 30.0
+    starts = np.array([0.0, 0.03, 0.1, 1.27, 2.0, 3.95, 4.0])
+    found = window_minimum_m(t, relative, starts, window_s)
+    fine = np.linspace(0.0, 4.0, 400_001)
+    dense = np.column_stack([np.interp(fine, t, relative[:, i]) for i in range(3)])
+    distance = np.linalg.norm(dense, axis=1)
+    for start, value in zip(starts, found, strict=True):
+        window = (fine >= start - 1e-12) & (fine <= min(start + window_s, 4.0) + 1e-12)
+        assert value == pytest.approx(distance[window].min(), abs=1e-3)
+    assert window_minimum_m(t, relative, np.array([]), window_s).shape == (0,)

@@ -154,7 +154,7 @@ def saturate_control(accel: FloatArray, model: UavModel) -> FloatArray:
     if np.shape(accel) == (3,):
         # One vector (every control period): the same operations on floats, without the
         # array calls' overhead (5 µs each, ten per step); the same numbers.
-        x, y, z = (float(v) for v in accel)
+        x, y, z = np.asarray(accel, dtype=float).tolist()
         x, y = min(max(x, -axis), axis), min(max(y, -axis), axis)
         length, limit = float(np.hypot(x, y)), model.max_accel_horizontal_mps2
         factor = limit / max(length, 1e-12) if length > limit else 1.0
@@ -174,7 +174,7 @@ def saturate_velocity(velocity: FloatArray, model: UavModel) -> FloatArray:
     """Project velocities (..., 3) onto the speed envelope (what the autopilot holds)."""
     if np.shape(velocity) == (3,):
         # One vector (every plant step): floats, the same numbers (see saturate_control).
-        x, y, z = (float(c) for c in velocity)
+        x, y, z = np.asarray(velocity, dtype=float).tolist()
         horizontal = float(np.hypot(x, y))
         held = min(max(horizontal, model.min_speed_mps), model.max_speed_mps)
         factor = held / max(horizontal, 1e-12) if horizontal > 1e-9 else 1.0

@@ -49,7 +49,7 @@ from muas.risk.encounter import path_from_forecast
 from muas.risk.tdc import TdcEstimator, TdcSettings
 from muas.safety.alerting import AlertRule, ThresholdAlert
 from muas.safety.fleet import blend_near_term, turn_extrapolations
-from muas.safety.paths import NominalPath
+from muas.safety.paths import NominalPath, state_at
 from muas.safety.tracking import (
     REPEAT_MOTION_M,
     KalmanTracker,
@@ -413,7 +413,7 @@ class SafetyMonitor:
         intruder = self._observe(self._intruder, intruder_measurement, intruder_age_s)
         if not self._intruder.started:
             return self._untracked(t, own, started)
-        self._history.append(np.stack([own[:3], intruder[:3]]))
+        self._history.append(np.array((own[:3], intruder[:3])))
         assessed = False
         if self._steps % self._ratio == 0:
             assessed = self._assess(t)
@@ -421,7 +421,8 @@ class SafetyMonitor:
         if self._alert:
             self._last_alert_t = t
         relative = intruder[:3] - own[:3]
-        distance = float(np.linalg.norm(relative))
+        # np.linalg.norm of a vector is sqrt(x·x): the same number without its overhead.
+        distance = math.sqrt(float(relative @ relative))
         closing = float(relative @ (intruder[3:] - own[3:])) < 0
         s = self.settings
         in_range = distance < s.vo_range_m
@@ -450,7 +451,7 @@ class SafetyMonitor:
             accel = result.accel
         else:
             # Only the reference now (the horizon's are the controller's).
-            accel = self._follow_path(self.path.states(np.array([t]))[0], own)
+            accel = self._follow_path(state_at(self.path, t), own)
         return Decision(
             t=t,
             mode=self._mode,
@@ -469,15 +470,16 @@ class SafetyMonitor:
     def _follow_path(self, reference: FloatArray, own: FloatArray) -> FloatArray:
         """The nominal path-following law a = k_p Δp + 2√k_p Δv, saturated (3,) m/s²."""
         kp = self.settings.tracking_gain
-        error = reference - own
-        accel: FloatArray = saturate_control(
-            kp * error[:3] + 2 * math.sqrt(kp) * error[3:], self.model
-        )
+        gain = 2 * math.sqrt(kp)
+        # On floats (every nominal step): the same products and sums as the array form.
+        e = (reference - own).tolist()
+        command = np.array([kp * e[i] + gain * e[i + 3] for i in range(3)])
+        accel: FloatArray = saturate_control(command, self.model)
         return accel
 
     def _untracked(self, t: float, own: FloatArray, started: float) -> Decision:
         """No intruder measurement yet: fly the nominal path, nothing to assess."""
-        accel = self._follow_path(self.path.states(np.array([t]))[0], own)
+        accel = self._follow_path(state_at(self.path, t), own)
         return Decision(
             t=t,
             mode=self._mode,

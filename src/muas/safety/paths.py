@@ -30,6 +30,19 @@ class StraightPath:
         return np.column_stack([p, np.tile(self.velocity, (len(t), 1))])
 
 
+def state_at(path: NominalPath, t: float) -> FloatArray:
+    """``path.states`` at one time ``t`` (s): [p, v] (6,). A straight path's is computed
+    on the spot with the same arithmetic as its ``states`` (the loop asks for it every
+    0.1 s step, and the array version's overhead was most of the nominal steps' tracking
+    law); any other path answers through ``states``."""
+    if isinstance(path, StraightPath):
+        velocity = np.asarray(path.velocity, dtype=float)
+        position = np.asarray(path.position) + float(t) * velocity
+        return np.concatenate([position, velocity])
+    result: FloatArray = path.states(np.array([t], dtype=float))[0]
+    return result
+
+
 @dataclass(frozen=True)
 class WaypointRoute:
     """Waypoints (W, 3) flown at ``speed_mps`` in straight legs (the last leg continues)."""

@@ -258,7 +258,8 @@ class KalmanTracker:
         """Whether ``z`` (finite) is a frozen repeat of an earlier report: equal to the
         latest distinct one, with the track moving more than ``repeat_motion_m`` since that
         first arrived. A new value becomes the latest distinct report."""
-        if self._last_report is None or not np.array_equal(self._last_report, z):
+        # Elementwise equality of two (3,) arrays, as np.array_equal (a third of its cost).
+        if self._last_report is None or not (self._last_report == z).all():
             self._last_report, self._last_report_s = z.copy(), self._clock_s
             return False
         if self.repeat_motion_m is None or not self.started:
@@ -273,7 +274,7 @@ class KalmanTracker:
         with no age this is exactly the paper's filter step (predict Δt, update)."""
         self._clock_s += self.dt_s
         z = np.asarray(measurement, dtype=float)
-        if z.shape != (3,) or not np.all(np.isfinite(z)):
+        if z.shape != (3,) or not np.isfinite(z).all():
             self.counts.nonfinite += 1
             return self._coast()
         if self._repeated(z):
