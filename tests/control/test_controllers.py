@@ -178,7 +178,7 @@ def test_the_interior_point_answer_carries_osqp_duals_and_refuses_nan() -> None:
     rows = a @ x
     assert np.all(rows >= lower - 1e-5)
     assert np.all(rows <= upper + 1e-5)
-    solver = controller._solver
+    solver = controller._osqp()
     solver.update(q=q, l=lower, u=upper, Ax=values)
     solver.warm_start(x=x, y=duals)
     # Measured: 5 (its first check); from the same x with zero duals: not in 200.

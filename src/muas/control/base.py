@@ -16,6 +16,7 @@ import math
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 import numpy as np
@@ -236,8 +237,11 @@ class Controller(Protocol):
         ...
 
 
+@lru_cache(maxsize=64)
 def prediction_matrices(model: UavModel, steps: int) -> tuple[FloatArray, FloatArray]:
-    """Φ (K+1, 6, 6) and Γ (K+1, 6, K, 3) with x_k = Φ_k x_0 + Σ_j Γ_kj u_j."""
+    """Φ (K+1, 6, 6) and Γ (K+1, 6, K, 3) with x_k = Φ_k x_0 + Σ_j Γ_kj u_j (read-only,
+    cached: a pure function of a frozen model, asked for by every controller a run
+    builds)."""
     a_mat, b_mat = transition(model.dt_s)
     phi = np.empty((steps + 1, STATE_SIZE, STATE_SIZE))
     gamma = np.zeros((steps + 1, STATE_SIZE, steps, CONTROL_SIZE))
@@ -246,6 +250,8 @@ def prediction_matrices(model: UavModel, steps: int) -> tuple[FloatArray, FloatA
         phi[k] = a_mat @ phi[k - 1]
         gamma[k] = np.einsum("ij,jkl->ikl", a_mat, gamma[k - 1])
         gamma[k, :, k - 1] = b_mat
+    phi.flags.writeable = False
+    gamma.flags.writeable = False
     return phi, gamma
 
 

@@ -30,11 +30,14 @@ applies only where it is the smaller.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import osqp
 import piqp
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from muas.control.base import (
     AvoidanceSettings,
@@ -57,38 +60,11 @@ def _bound(value: float) -> float:
     return _INF if not math.isfinite(value) else value
 
 
-class OsqpController(PlanningController):
-    """MPC (``vo=False``) or VO-MPC (``vo=True``) with OSQP; implements :class:`Controller`."""
+class _QpLayout:
+    """The QP's fixed part for one model and settings: P, A's pattern and base values,
+    the base bounds and the index arrays of the rows each step updates (attributes
+    named as :class:`OsqpController` reads them)."""
 
-    solver = "osqp"
-
-    def __init__(
-        self,
-        model: UavModel,
-        settings: AvoidanceSettings | None = None,
-        vo: bool = False,
-        eps_abs: float = 1e-4,
-        eps_rel: float = 1e-3,
-        max_iter: int = 4000,
-        interior_point_after: int | None = 200,
-    ) -> None:
-        super().__init__(model, settings or AvoidanceSettings(), vo)
-        if interior_point_after is not None and interior_point_after < 1:
-            raise ValueError(f"interior_point_after must be ≥ 1, got {interior_point_after}")
-        self.eps_abs, self.eps_rel = eps_abs, eps_rel
-        self.max_iter = max_iter
-        self.interior_point_after = interior_point_after
-        self.interior_point_solves = 0
-        """QPs handed to PIQP since construction: OSQP did not solve them within the cap
-        (or stopped otherwise unsolved)."""
-        self._build()
-
-    def reset(self) -> None:
-        """Forget the plan and restart OSQP (its duals and ρ), so runs repeat exactly."""
-        super().reset()
-        self._setup_solver()
-
-    # -- layout ----------------------------------------------------------------
     def _u(self, k: int) -> int:
         return 3 * k
 
@@ -96,8 +72,8 @@ class OsqpController(PlanningController):
         """Column of x_k, k = 1..N."""
         return 3 * self._n + 6 * (k - 1)
 
-    def _build(self) -> None:
-        m, s = self._model, self.settings
+    def __init__(self, model: UavModel, settings: AvoidanceSettings) -> None:
+        m, s = model, settings
         n = self._n = m.horizon
         n_var = self._n_var = 11 * n
         scale = m.position_weight if m.position_weight > 0 else 1.0
@@ -223,12 +199,94 @@ class OsqpController(PlanningController):
         self._q_base = np.zeros(n_var)
         self._q_base[9 * n :] = s.slack_linear
         self._p_mat, self._a_csc = p_mat, a_csc
-        self._setup_solver()
+        del self._lower, self._upper  # lists only while building
+        for value in vars(self).values():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
 
-    def _setup_solver(self) -> None:
-        self._solver = osqp.OSQP()
+
+@lru_cache(maxsize=32)
+def _qp_layout(model: UavModel, settings: AvoidanceSettings) -> _QpLayout:
+    """The shared, read-only :class:`_QpLayout` of ``model`` and ``settings``."""
+    return _QpLayout(model, settings)
+
+
+class OsqpController(PlanningController):
+    """MPC (``vo=False``) or VO-MPC (``vo=True``) with OSQP; implements :class:`Controller`."""
+
+    solver = "osqp"
+
+    # The fixed part of the QP, from the shared :class:`_QpLayout` (read-only).
+    _n: int
+    _n_var: int
+    _state_weights: FloatArray
+    _p_mat: Any
+    _a_csc: Any
+    _ids: NDArray[np.int64]
+    _values: FloatArray
+    _lower_base: FloatArray
+    _upper_base: FloatArray
+    _q_base: FloatArray
+    _a_mat: FloatArray
+    _dyn_first: NDArray[np.int64]
+    _speed_slots: NDArray[np.int64]
+    _dist_slots: NDArray[np.int64]
+    _vo_slots: NDArray[np.int64]
+    _dist_index: NDArray[np.int64]
+    _vo_index: NDArray[np.int64]
+    _speed_index: NDArray[np.int64]
+    _vel_rows: NDArray[np.int64]
+    _vel_dirs: FloatArray
+    _vel_reach: FloatArray
+    _speed_reach: FloatArray
+    _solver: osqp.OSQP | None
+    """Set up on first use (:meth:`_osqp`)."""
+
+    def __init__(
+        self,
+        model: UavModel,
+        settings: AvoidanceSettings | None = None,
+        vo: bool = False,
+        eps_abs: float = 1e-4,
+        eps_rel: float = 1e-3,
+        max_iter: int = 4000,
+        interior_point_after: int | None = 200,
+    ) -> None:
+        super().__init__(model, settings or AvoidanceSettings(), vo)
+        if interior_point_after is not None and interior_point_after < 1:
+            raise ValueError(f"interior_point_after must be ≥ 1, got {interior_point_after}")
+        self.eps_abs, self.eps_rel = eps_abs, eps_rel
+        self.max_iter = max_iter
+        self.interior_point_after = interior_point_after
+        self.interior_point_solves = 0
+        """QPs handed to PIQP since construction: OSQP did not solve them within the cap
+        (or stopped otherwise unsolved)."""
+        self._build()
+
+    def reset(self) -> None:
+        """Forget the plan and restart OSQP (its duals and ρ), so runs repeat exactly (set
+        up afresh at the next solve: a reset before any solve costs nothing)."""
+        super().reset()
+        self._solver = None
+
+    def _build(self) -> None:
+        # The matrices, bounds and index arrays depend only on the model and the settings
+        # (frozen): built once per process and shared, read-only (a run builds up to three
+        # controllers; this was most of their construction).
+        self.__dict__.update(vars(_qp_layout(self._model, self.settings)))
+        self._solver = None
+
+    def _osqp(self) -> osqp.OSQP:
+        """The OSQP solver of this controller, set up on first use after construction or a
+        reset."""
+        if self._solver is None:
+            self._solver = self._setup_solver()
+        return self._solver
+
+    def _setup_solver(self) -> osqp.OSQP:
+        solver = osqp.OSQP()
         # Copies: OSQP's setup keeps and scales the arrays it is given.
-        self._solver.setup(
+        solver.setup(
             self._p_mat.copy(),
             self._q_base.copy(),
             self._a_csc.copy(),
@@ -247,6 +305,7 @@ class OsqpController(PlanningController):
             warm_starting=True,
             verbose=False,
         )
+        return solver
 
     # -- one step --------------------------------------------------------------
     def _optimise(
@@ -302,9 +361,10 @@ class OsqpController(PlanningController):
         ``a_values``); returns (z or None, the solver's status, iterations, solved).
         Iterations are OSQP's plus PIQP's where PIQP solved it again."""
         try:
-            self._solver.update(q=q, l=lower, u=upper, Ax=a_values)
-            self._solver.warm_start(x=warm)
-            result = self._solver.solve(raise_error=False)
+            solver = self._osqp()
+            solver.update(q=q, l=lower, u=upper, Ax=a_values)
+            solver.warm_start(x=warm)
+            result = solver.solve(raise_error=False)
         except ValueError as error:  # OSQP refuses data it cannot use (non-finite, ...)
             raise SolverFailure(f"OSQP: {error}") from error
         ok = result.info.status_val == _SOLVED
@@ -315,7 +375,7 @@ class OsqpController(PlanningController):
             if x is not None and duals is not None:
                 # OSQP starts its next solve from this answer, not from its own
                 # unfinished iterate (whose duals cost the following steps iterations).
-                self._solver.warm_start(x=x, y=duals)
+                solver.warm_start(x=x, y=duals)
             return x, status, iterations + more, x is not None
         status = "solved" if ok else str(result.info.status)
         return (np.asarray(result.x) if ok else None), status, iterations, ok
@@ -394,10 +454,6 @@ class PiqpController(OsqpController):
         self, model: UavModel, settings: AvoidanceSettings | None = None, vo: bool = False
     ) -> None:
         super().__init__(model, settings, vo, interior_point_after=None)
-
-    def _setup_solver(self) -> None:
-        # Nothing persists between solves: an interior-point method starts afresh.
-        pass
 
     def _solve_qp(
         self,

@@ -427,11 +427,13 @@ class RiskMpcController:
         key = (step_s, horizon)
         if key not in self._planners:
             model = replace(self._model, dt_s=step_s, horizon=horizon)
-            planner = make_planning_controller("mpc", self.solver, model, self.settings)
+            planner: PlanningController
             if self.solver == "osqp":
                 # The strategic QP is the same problem solved by an interior-point method:
                 # OSQP's ADMM hit its iteration limit on it (PiqpController).
                 planner = PiqpController(model, self.settings, vo=False)
+            else:
+                planner = make_planning_controller("mpc", self.solver, model, self.settings)
             planner.force_failure = self._force_failure
             self._planners[key] = planner
         return self._planners[key]
