@@ -64,13 +64,23 @@ class ConstantVelocity:
 
     def forecast(self, history: FloatArray) -> Forecast:
         windows = check_history(history, self.history, self.name)
-        pinv, steps = _line_fit(self.history)
-        coefficients = np.einsum("kl,nld->nkd", pinv, windows)  # (n, 2, 3)
+        mean, coefficients = self._mean(windows)
+        _, steps = _line_fit(self.history)
         future = np.arange(1, self.horizon + 1, dtype=float)
-        mean = coefficients[:, None, 0] + future[None, :, None] * coefficients[:, None, 1]
         fitted = coefficients[:, None, 0] + steps[None, :, None] * coefficients[:, None, 1]
         rmse = _fit_spread(windows - fitted, steps, future)
         return Forecast(mean=mean, rmse=rmse)
+
+    def _mean(self, windows: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The forecast mean (n, H, 3) of checked ``windows`` (n, L, 3) and the line's
+        coefficients (n, 2, 3): what :class:`BlendedTurn`'s weights need, no spread."""
+        pinv, _ = _line_fit(self.history)
+        coefficients: FloatArray = np.einsum("kl,nld->nkd", pinv, windows)  # (n, 2, 3)
+        future = np.arange(1, self.horizon + 1, dtype=float)
+        mean: FloatArray = (
+            coefficients[:, None, 0] + future[None, :, None] * coefficients[:, None, 1]
+        )
+        return mean, coefficients
 
 
 @dataclass(frozen=True)
@@ -94,6 +104,23 @@ class ConstantTurnRate:
 
     def forecast(self, history: FloatArray) -> Forecast:
         windows = check_history(history, self.history, self.name)
+        mean, rebuilt, anchor, z_fit = self._fit(windows)
+        _, steps = _line_fit(windows.shape[1])
+        future = np.arange(1, self.horizon + 1, dtype=float)
+        fitted = np.concatenate(
+            [
+                rebuilt + (anchor - windows[:, -1, :2])[:, None, :],
+                (z_fit[0][:, None] + steps[None, :] * z_fit[1][:, None])[..., None],
+            ],
+            axis=-1,
+        )
+        rmse = _fit_spread(windows - fitted, steps, future)
+        return Forecast(mean=mean, rmse=rmse)
+
+    def _fit(self, windows: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The forecast mean (n, H, 3) of checked ``windows`` (n, L, 3), with the rebuilt
+        horizontal history (n, L, 2), its anchor (n, 2) and the vertical line (2, n) that
+        the spread needs (:class:`BlendedTurn`'s weights use the mean alone)."""
         n, length = windows.shape[:2]
         chords = np.diff(windows[:, :, :2], axis=1)  # (n, L-1, 2)
         heading = np.unwrap(np.arctan2(chords[..., 0], chords[..., 1]), axis=1)
@@ -112,20 +139,12 @@ class ConstantTurnRate:
         ahead = last_heading[:, None] + np.arange(1, self.horizon + 1)[None, :] * turn[:, None]
         ahead_chords = chord_length[:, None, None] * np.stack([np.sin(ahead), np.cos(ahead)], -1)
         horizontal = anchor[:, None, :] + np.cumsum(ahead_chords, axis=1)
-        pinv_z, steps = _line_fit(length)
+        pinv_z, _ = _line_fit(length)
         z_fit = pinv_z @ windows[:, :, 2].T  # (2, n)
         future = np.arange(1, self.horizon + 1, dtype=float)
         vertical = z_fit[0][:, None] + future[None, :] * z_fit[1][:, None]
         mean = np.concatenate([horizontal, vertical[..., None]], axis=-1)
-        fitted = np.concatenate(
-            [
-                rebuilt + (anchor - windows[:, -1, :2])[:, None, :],
-                (z_fit[0][:, None] + steps[None, :] * z_fit[1][:, None])[..., None],
-            ],
-            axis=-1,
-        )
-        rmse = _fit_spread(windows - fitted, steps, future)
-        return Forecast(mean=mean, rmse=rmse)
+        return mean, rebuilt, anchor, z_fit
 
 
 @dataclass(frozen=True)
@@ -167,8 +186,11 @@ class BlendedTurn:
             return np.full(n, 0.5)
         early, truth = windows[:, :fit], windows[:, fit:, :2]
         errors = []
-        for model in (ConstantVelocity, ConstantTurnRate):
-            predicted = model(fit, self.held_out, self.step_s).forecast(early).mean[..., :2]
+        # The means alone (``early`` is a slice of checked windows): the same numbers as
+        # the forecasts' means, without their spreads.
+        cv = ConstantVelocity(fit, self.held_out, self.step_s)._mean(early)[0]
+        ctr = ConstantTurnRate(fit, self.held_out, self.step_s)._fit(early)[0]
+        for predicted in (cv[..., :2], ctr[..., :2]):
             errors.append(np.mean(np.sum((predicted - truth) ** 2, axis=-1), axis=1))
         cv_error, ctr_error = errors
         total = cv_error + ctr_error
