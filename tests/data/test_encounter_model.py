@@ -25,6 +25,7 @@ from muas.data.encounter_model import (
     model_directory,
     read_encounter_model,
     sample_initial_states,
+    sample_rates,
     sample_track,
     sample_tracks,
 )
@@ -405,3 +406,19 @@ def test_one_track_for_the_suite() -> None:
     steps = np.diff(first.positions_m[:, :2], axis=0)
     mean_velocity = 0.5 * (first.velocities_mps[1:, :2] + first.velocities_mps[:-1, :2]) * 0.1
     np.testing.assert_allclose(steps, mean_velocity, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", list(SHIPPED_MODELS))
+def test_one_track_rates_are_the_batch_form_of_one_row(name: str) -> None:
+    # sample_rates flies one track on Python numbers (every campaign run draws one): it
+    # must be the vectorised form's track exactly, draw for draw.
+    from muas.data.encounter_model.tracks import _sample_rates_batch
+
+    model = load_encounter_model(name)
+    for seed in range(12):
+        initial = sample_initial_states(model, 1, np.random.default_rng(seed))
+        one = sample_rates(model, initial, 240, np.random.default_rng(100 + seed))
+        batch = _sample_rates_batch(model, initial, 240, np.random.default_rng(100 + seed))
+        assert np.array_equal(one[0], batch[0])
+        assert np.array_equal(one[1], batch[1])
+        assert np.any(np.diff(one[1], axis=1) != 0)  # the rates do change over 240 s

@@ -90,7 +90,7 @@ class BayesianNetwork:
             out.append(cumulative)
         return tuple(out)
 
-    def _cumulative(self, variable: int) -> tuple[FloatArray, NDArray[np.bool_]]:
+    def cumulative_table(self, variable: int) -> tuple[FloatArray, NDArray[np.bool_]]:
         """``(C, seen)``: the cumulative of :meth:`probabilities` down each column, seen
         columns scaled to end at 1 (per variable once: a track draws every second)."""
         _, seen = self.probabilities(variable)
@@ -105,6 +105,10 @@ class BayesianNetwork:
             return np.zeros(states.shape[0], dtype=np.int64)
         index: IntArray = states[:, parents] @ strides
         return index
+
+    def parent_strides(self, variable: int) -> tuple[IntArray, IntArray]:
+        """``variable``'s parents and their strides in :meth:`parent_configuration`."""
+        return self._strides[variable]
 
     @cached_property
     def _strides(self) -> tuple[tuple[IntArray, IntArray], ...]:
@@ -129,7 +133,7 @@ class BayesianNetwork:
         Rows whose parent configuration was never seen get ``unseen`` (one bin per
         row) or, without it, a bin drawn uniformly.
         """
-        cumulative_table, seen = self._cumulative(variable)
+        cumulative_table, seen = self.cumulative_table(variable)
         columns = self.parent_configuration(variable, states)
         cumulative = cumulative_table[:, columns]  # (r, n)
         fresh = ~seen[columns]

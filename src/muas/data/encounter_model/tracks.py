@@ -200,6 +200,18 @@ def sample_rates(
     Returns ``(bins, values)`` of shape (n, n_seconds, 3) for
     :data:`RATE_ROLES`, values in the file's units; second 0 is the initial state.
     """
+    if initial.bins.shape[0] == 1:
+        return _sample_rates_one(model, initial, n_seconds, rng)
+    return _sample_rates_batch(model, initial, n_seconds, rng)
+
+
+def _sample_rates_batch(
+    model: EncounterModel,
+    initial: InitialStates,
+    n_seconds: int,
+    rng: np.random.Generator,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`sample_rates` of any number of tracks, vectorised over them."""
     n_initial = model.initial.n_variables
     bins = initial.bins.copy()
     values = initial.values.copy()
@@ -224,6 +236,61 @@ def sample_rates(
                 bins[:, i] = new
         out_bins[:, second] = bins[:, columns]
         out_values[:, second] = values[:, columns]
+    return out_bins, out_values
+
+
+def _sample_rates_one(
+    model: EncounterModel,
+    initial: InitialStates,
+    n_seconds: int,
+    rng: np.random.Generator,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`sample_rates` of one track (every campaign run draws one) on Python numbers:
+    the same draws from ``rng`` in the same order and the same comparisons and arithmetic
+    as :func:`_sample_rates_batch` with one row, so the same track (tested), without a
+    dozen one-element array operations per variable and second."""
+    network = model.transition
+    n_initial = model.initial.n_variables
+    bins: list[int] = initial.bins[0].tolist()
+    values: list[float] = initial.values[0].tolist()
+    columns = [model.roles[r] for r in RATE_ROLES]
+    updated_of = dict((k, i) for i, k in model.temporal_map)
+    order = [k for k in network.topological_order if k in updated_of]
+    tables = {}
+    for k in order:
+        cumulative, seen = network.cumulative_table(k)
+        parents, strides = network.parent_strides(k)
+        tables[k] = (parents.tolist(), strides.tolist(), cumulative, seen)
+    rates = _rate_variables(model)
+    resample = [float(model.resample_rates[i]) for i, _ in model.temporal_map]
+    out_bins = np.zeros((1, n_seconds, len(columns)), dtype=np.int64)
+    out_values = np.zeros((1, n_seconds, len(columns)))
+    for second in range(n_seconds):
+        if second > 0:
+            states = [0] * network.n_variables
+            states[:n_initial] = bins
+            for k in order:
+                parents, strides, cumulative, seen = tables[k]
+                column = sum(states[p] * stride for p, stride in zip(parents, strides, strict=True))
+                u = float(rng.random((1,))[0])
+                if seen[column]:
+                    states[k] = sum(1 for c in cumulative[:, column].tolist() if u >= c)
+                else:  # a parent configuration never seen: the bin stays
+                    states[k] = bins[updated_of[k]]
+            for (i, k), rate in zip(model.temporal_map, resample, strict=True):
+                new = states[k]
+                # Drawn whether or not the bin changed, as the batch form does.
+                redraw = float(rng.random(1)[0]) < rate
+                if new != bins[i] or redraw:
+                    edges = model.boundaries[i]
+                    if edges is None:
+                        raise ValueError(f"{model.initial.labels[i]!r} is categorical")
+                    low, high = float(edges[new]), float(edges[new + 1])
+                    value = low + float(rng.random(1)[0]) * (high - low)
+                    values[i] = 0.0 if i in rates and low < 0.0 < high else value
+                bins[i] = new
+        out_bins[0, second] = [bins[c] for c in columns]
+        out_values[0, second] = [values[c] for c in columns]
     return out_bins, out_values
 
 
