@@ -54,7 +54,7 @@ def encounter_model_suite(methods: list[str], n: int) -> dict[str, float]:
     )
     tasks = make_tasks(settings, None)
     run_task(tasks[0])  # compiles, caches
-    times: dict[str, list[float]] = {name: [] for name in methods}
+    times: dict[str, list[float]] = {task.method.name: [] for task in tasks}
     for task in tasks:
         started = time.process_time()
         run_task(task)

@@ -150,3 +150,13 @@ def test_window_minimum_of_short_and_overlong_windows(window_s: float) -> None:
         window = (fine >= start - 1e-12) & (fine <= min(start + window_s, 4.0) + 1e-12)
         assert value == pytest.approx(distance[window].min(), abs=1e-3)
     assert window_minimum_m(t, relative, np.array([]), window_s).shape == (0,)
+
+
+def test_window_minimum_is_nan_where_a_sample_in_the_window_is() -> None:
+    t = np.arange(21) * 0.1
+    relative = np.column_stack([np.linspace(100.0, -100.0, 21), np.full(21, 30.0), np.zeros(21)])
+    relative[8] = np.nan
+    found = window_minimum_m(t, relative, np.array([0.0, 0.5, 1.0]), 0.35)
+    assert np.isnan(found[0]) == False  # noqa: E712 - [0, 0.35] holds no NaN sample
+    assert np.isnan(found[1])  # [0.5, 0.85] holds sample 8
+    assert found[2] == pytest.approx(30.0, abs=1e-9)  # [1.0, 1.35]: the closest approach

@@ -199,7 +199,15 @@ class _QpLayout:
         self._q_base = np.zeros(n_var)
         self._q_base[9 * n :] = s.slack_linear
         self._p_mat, self._a_csc = p_mat, a_csc
-        del self._lower, self._upper  # lists only while building
+        # Lists and entries needed only while building; the rest is shared by every
+        # controller of this model and settings, so nothing of it may be written.
+        for name in (
+            "_lower", "_upper", "_dyn_rows", "_speed_entries", "_speed_rows", "_dist_rows",
+            "_vo_rows", "_dist_entries", "_vo_entries",
+        ):  # fmt: skip
+            delattr(self, name)
+        # (P and A stay writable: PIQP's setup refuses read-only arrays. Nothing writes
+        # them: OSQP gets copies, PIQP reads P and a copy of A.)
         for value in vars(self).values():
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
@@ -207,7 +215,8 @@ class _QpLayout:
 
 @lru_cache(maxsize=32)
 def _qp_layout(model: UavModel, settings: AvoidanceSettings) -> _QpLayout:
-    """The shared, read-only :class:`_QpLayout` of ``model`` and ``settings``."""
+    """The shared :class:`_QpLayout` of ``model`` and ``settings`` (its dense arrays
+    read-only, P and A never written)."""
     return _QpLayout(model, settings)
 
 
@@ -216,7 +225,7 @@ class OsqpController(PlanningController):
 
     solver = "osqp"
 
-    # The fixed part of the QP, from the shared :class:`_QpLayout` (read-only).
+    # The fixed part of the QP, from the shared :class:`_QpLayout` (never written).
     _n: int
     _n_var: int
     _state_weights: FloatArray
@@ -255,6 +264,11 @@ class OsqpController(PlanningController):
         super().__init__(model, settings or AvoidanceSettings(), vo)
         if interior_point_after is not None and interior_point_after < 1:
             raise ValueError(f"interior_point_after must be ≥ 1, got {interior_point_after}")
+        # Checked here: OSQP itself is set up only at the first solve (it would refuse these).
+        if not (eps_abs >= 0 and eps_rel >= 0 and eps_abs + eps_rel > 0):
+            raise ValueError(f"eps_abs, eps_rel must be ≥ 0, not both 0; got {eps_abs}, {eps_rel}")
+        if max_iter < 1:
+            raise ValueError(f"max_iter must be ≥ 1, got {max_iter}")
         self.eps_abs, self.eps_rel = eps_abs, eps_rel
         self.max_iter = max_iter
         self.interior_point_after = interior_point_after
@@ -271,8 +285,8 @@ class OsqpController(PlanningController):
 
     def _build(self) -> None:
         # The matrices, bounds and index arrays depend only on the model and the settings
-        # (frozen): built once per process and shared, read-only (a run builds up to three
-        # controllers; this was most of their construction).
+        # (frozen): built once per process and shared, never written (a run builds up to
+        # three controllers; this was most of their construction).
         self.__dict__.update(vars(_qp_layout(self._model, self.settings)))
         self._solver = None
 

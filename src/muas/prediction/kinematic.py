@@ -179,7 +179,16 @@ class BlendedTurn:
             raise MuasInputError(f"{self.name}: held_out must be at least 1, got {self.held_out}")
 
     def ctr_weight(self, windows: FloatArray) -> FloatArray:
-        """Weight (n,) of the CTR forecast for each history window (n, L, 3), in [0, 1]."""
+        """Weight (n,) of the CTR forecast for each history window (n, L, 3), in [0, 1].
+
+        Raises:
+            MuasInputError: the windows are not (n, L, 3) or not finite."""
+        length = np.shape(windows)[-2] if np.ndim(windows) >= 2 else 0
+        checked = check_history(windows, length, self.name)
+        return self._ctr_weight(checked)
+
+    def _ctr_weight(self, windows: FloatArray) -> FloatArray:
+        """:meth:`ctr_weight` of checked windows."""
         n, length = windows.shape[:2]
         fit = length - self.held_out
         if fit < 4:  # CTR needs three chords to fit a turn and test it
@@ -202,7 +211,7 @@ class BlendedTurn:
         windows = check_history(history, self.history, self.name)
         cv = ConstantVelocity(self.history, self.horizon, self.step_s).forecast(windows)
         ctr = ConstantTurnRate(self.history, self.horizon, self.step_s).forecast(windows)
-        w = self.ctr_weight(windows)[:, None]
+        w = self._ctr_weight(windows)[:, None]
         mean = w[..., None] * ctr.mean + (1.0 - w[..., None]) * cv.mean
         disagreement = np.sum((ctr.mean - cv.mean) ** 2, axis=-1) / 3.0  # per axis
         variance = w * ctr.rmse**2 + (1.0 - w) * cv.rmse**2 + w * (1.0 - w) * disagreement

@@ -35,7 +35,7 @@ def state_at(path: NominalPath, t: float) -> FloatArray:
     on the spot with the same arithmetic as its ``states`` (the loop asks for it every
     0.1 s step, and the array version's overhead was most of the nominal steps' tracking
     law); any other path answers through ``states``."""
-    if isinstance(path, StraightPath):
+    if type(path) is StraightPath:  # a subclass may answer ``states`` otherwise
         velocity = np.asarray(path.velocity, dtype=float)
         position = np.asarray(path.position) + float(t) * velocity
         return np.concatenate([position, velocity])

@@ -258,6 +258,7 @@ def window_minimum_m(
     """Smallest 3-D separation (M,) m over ``[start, start + window_s]`` for each start (M,) s,
     on the piecewise-linear relative motion (T, 3) m at ``t`` (T,) s (clipped to the run)."""
     starts = np.asarray(starts_s, dtype=float)
+    relative = np.ascontiguousarray(relative, dtype=float)  # the layout of the old copies
     if len(t) < 2:
         return np.full(len(starts), float(np.linalg.norm(relative[0])))
     if len(starts) == 0:
@@ -278,7 +279,7 @@ def window_minimum_m(
     tail, _ = _segment_closest(relative[after - 1], q)
     out = np.where(inner, np.minimum(head, tail), head)
     for j in np.flatnonzero(after > first + 2):  # whole intervals a+1 .. b−2
-        out[j] = min(out[j], float(whole[first[j] + 1 : after[j] - 1].min()))
+        out[j] = np.minimum(out[j], whole[first[j] + 1 : after[j] - 1].min())  # NaN stays NaN
     return out
 
 

@@ -257,7 +257,8 @@ def _sample_rates_one(
     updated_of = dict((k, i) for i, k in model.temporal_map)
     order = [k for k in network.topological_order if k in updated_of]
     tables = {}
-    for k in order:
+    # Read only where a transition is drawn (the batch form asks for none below 2 seconds).
+    for k in order[: len(order) if n_seconds > 1 else 0]:
         cumulative, seen = network.cumulative_table(k)
         parents, strides = network.parent_strides(k)
         tables[k] = (parents.tolist(), strides.tolist(), cumulative, seen)
@@ -446,16 +447,17 @@ def _integrate_clipped(
     if outside.any():
         for row in np.flatnonzero(outside):
             # On floats, one track at a time (numpy calls on one-element arrays cost
-            # ~3 µs a step): the same operations as np.clip(x + r·dt, low, high),
-            # i.e. minimum(maximum(·, low), high), so the same numbers.
+            # ~3 µs a step): np.clip(x + r·dt, low, high) is minimum(maximum(·, low),
+            # high), and each of those returns its second argument on a tie (+0.0 for
+            # maximum(-0.0, 0.0)) and a NaN first argument as it is: so do these.
             lo, hi = float(low_n[row]), float(high_n[row])
             x = float(start[row])
             path = [x]
             for r in rate[row].tolist():
                 x = x + r * dt_s
-                if x < lo:
+                if x <= lo:
                     x = lo
-                if x > hi:
+                if x >= hi:
                     x = hi
                 path.append(x)
             free[row] = path
