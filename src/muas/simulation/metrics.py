@@ -69,17 +69,7 @@ def interval_closest_approach(relative: FloatArray) -> tuple[FloatArray, FloatAr
         ``(distance, fraction)``, each (T−1,): the smallest |r(s)| over
         ``s ∈ [0, 1]`` of interval k (metres) and the ``s`` where it occurs.
     """
-    start = relative[:-1]
-    delta = np.diff(relative, axis=0)
-    length2 = np.einsum("ij,ij->i", delta, delta)
-    moving = length2 > 0
-    s = np.zeros(len(delta))
-    s[moving] = np.clip(
-        -np.einsum("ij,ij->i", start[moving], delta[moving]) / length2[moving], 0.0, 1.0
-    )
-    closest = start + s[:, None] * delta
-    distance: FloatArray = np.linalg.norm(closest, axis=1)
-    return distance, s
+    return _segment_closest(relative[:-1], relative[1:])
 
 
 def closest_approach(t: FloatArray, relative: FloatArray) -> Separation:
@@ -284,7 +274,8 @@ def window_minimum_m(
 
 
 def _segment_closest(start: FloatArray, end: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """:func:`interval_closest_approach` of the segments ``start`` → ``end`` (M, D) each."""
+    """Smallest |r(s)| over s ∈ [0, 1] of each segment ``start`` → ``end`` (M, D), and that
+    s: (M,) each (:func:`interval_closest_approach` of consecutive samples)."""
     delta = end - start
     length2 = np.einsum("ij,ij->i", delta, delta)
     moving = length2 > 0
