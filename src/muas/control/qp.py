@@ -249,7 +249,8 @@ class OsqpController(PlanningController):
     _vel_reach: FloatArray
     _speed_reach: FloatArray
     _solver: osqp.OSQP | None
-    """Set up on first use (:meth:`_osqp`)."""
+    """Set up at construction and at a reset, unless it is still unused (:meth:`_fresh_solver`)."""
+    _solver_used: bool
 
     def __init__(
         self,
@@ -264,7 +265,7 @@ class OsqpController(PlanningController):
         super().__init__(model, settings or AvoidanceSettings(), vo)
         if interior_point_after is not None and interior_point_after < 1:
             raise ValueError(f"interior_point_after must be ≥ 1, got {interior_point_after}")
-        # Checked here: OSQP itself is set up only at the first solve (it would refuse these).
+        # Checked here with a ValueError (OSQP's own setup raises its own exception type).
         if not (eps_abs >= 0 and eps_rel >= 0 and eps_abs + eps_rel > 0):
             raise ValueError(f"eps_abs, eps_rel must be ≥ 0, not both 0; got {eps_abs}, {eps_rel}")
         if max_iter < 1:
@@ -276,25 +277,33 @@ class OsqpController(PlanningController):
         """QPs handed to PIQP since construction: OSQP did not solve them within the cap
         (or stopped otherwise unsolved)."""
         self._build()
+        self._fresh_solver()
 
     def reset(self) -> None:
-        """Forget the plan and restart OSQP (its duals and ρ), so runs repeat exactly (set
-        up afresh at the next solve: a reset before any solve costs nothing)."""
+        """Forget the plan and restart OSQP (its duals and ρ), so runs repeat exactly."""
         super().reset()
-        self._solver = None
+        self._fresh_solver()
+
+    def _fresh_solver(self) -> None:
+        """A freshly set-up OSQP, outside any decision step: set up again only where the
+        current one has solved since its setup (a controller built and then reset twice
+        before its first solve, as a run's monitor does, set OSQP up three times)."""
+        if self._solver is None or self._solver_used:
+            self._solver = self._setup_solver()
+            self._solver_used = False
 
     def _build(self) -> None:
         # The matrices, bounds and index arrays depend only on the model and the settings
         # (frozen): built once per process and shared, never written (a run builds up to
         # three controllers; this was most of their construction).
         self.__dict__.update(vars(_qp_layout(self._model, self.settings)))
-        self._solver = None
+        self._solver, self._solver_used = None, False
 
     def _osqp(self) -> osqp.OSQP:
-        """The OSQP solver of this controller, set up on first use after construction or a
-        reset."""
+        """This controller's OSQP, for a solve (it is then no longer fresh)."""
         if self._solver is None:
             self._solver = self._setup_solver()
+        self._solver_used = True
         return self._solver
 
     def _setup_solver(self) -> osqp.OSQP:
@@ -468,6 +477,10 @@ class PiqpController(OsqpController):
         self, model: UavModel, settings: AvoidanceSettings | None = None, vo: bool = False
     ) -> None:
         super().__init__(model, settings, vo, interior_point_after=None)
+
+    def _fresh_solver(self) -> None:
+        # Nothing persists between solves: an interior-point method starts afresh.
+        pass
 
     def _solve_qp(
         self,
