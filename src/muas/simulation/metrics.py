@@ -248,7 +248,8 @@ def window_minimum_m(
     """Smallest 3-D separation (M,) m over ``[start, start + window_s]`` for each start (M,) s,
     on the piecewise-linear relative motion (T, 3) m at ``t`` (T,) s (clipped to the run)."""
     starts = np.asarray(starts_s, dtype=float)
-    relative = np.ascontiguousarray(relative, dtype=float)  # the layout of the old copies
+    # Contiguous rows, so that the segment kernel's sums are those of any other layout.
+    relative = np.ascontiguousarray(relative, dtype=float)
     if len(t) < 2:
         return np.full(len(starts), float(np.linalg.norm(relative[0])))
     if len(starts) == 0:

@@ -118,7 +118,7 @@ class BayesianNetwork:
             parents = np.asarray(self.parents[variable], dtype=np.int64)
             sizes = [self.bins[p] for p in self.parents[variable]]
             strides = np.cumprod([1, *sizes[:-1]], dtype=np.int64)[: len(sizes)]
-            out.append((parents, strides.astype(np.int64)))
+            out.append((parents, strides))
         return tuple(out)
 
     def draw(

@@ -257,11 +257,11 @@ def _sample_rates_one(
     updated_of = dict((k, i) for i, k in model.temporal_map)
     order = [k for k in network.topological_order if k in updated_of]
     tables = {}
-    # Read only where a transition is drawn (the batch form asks for none below 2 seconds).
-    for k in order[: len(order) if n_seconds > 1 else 0]:
-        cumulative, seen = network.cumulative_table(k)
-        parents, strides = network.parent_strides(k)
-        tables[k] = (parents.tolist(), strides.tolist(), cumulative, seen)
+    if n_seconds > 1:  # as the batch form, which reads no table without a transition
+        for k in order:
+            cumulative, seen = network.cumulative_table(k)
+            parents, strides = network.parent_strides(k)
+            tables[k] = (parents.tolist(), strides.tolist(), cumulative, seen)
     rates = _rate_variables(model)
     resample = [float(model.resample_rates[i]) for i, _ in model.temporal_map]
     out_bins = np.zeros((1, n_seconds, len(columns)), dtype=np.int64)
